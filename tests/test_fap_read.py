@@ -1,0 +1,283 @@
+import io
+import warnings
+
+import numpy as np
+import pytest
+from fapfiles import fap_text, mask_line
+
+import fapstream
+from fapstream import FapFormatError, FapFormatWarning, FapStream
+
+BASIC = [(0, {3: 100, 4: -20}), (1, {3: 200, 4: -40}), (2, {3: 300, 4: -60})]
+
+
+def both(text: str, **options) -> FapStream:
+    """Decode with read() and with iter_frames(), check they agree, return the stream."""
+    stream = fapstream.read(text=text, **options)
+    frames = list(fapstream.iter_frames(text=text, **options))
+    assert [f.number for f in frames] == list(stream.frame_numbers)
+    for row, frame in enumerate(frames):
+        assert np.array_equal(frame.mask, stream.mask[row])
+        assert np.array_equal(frame.values, stream.values[row])
+        assert np.array_equal(frame.viseme, stream.viseme[row])
+        assert np.array_equal(frame.expression, stream.expression[row])
+    slow, _ = fapstream.io._read_by_lines(
+        text, "<text>", options.get("strict", False), options.get("v20_scaling", False)
+    )
+    assert slow == stream
+    assert slow.variant.deviations() == stream.variant.deviations()
+    return stream
+
+
+def test_standard_file():
+    stream = both(fap_text(BASIC))
+    assert len(stream) == 3 and stream.fps == 25 and stream.name == "test"
+    assert stream.values[:, 2].tolist() == [100, 200, 300]
+    assert stream.values[:, 3].tolist() == [-20, -40, -60]
+    assert stream.mask[0, 2] and stream.mask[0, 3] and not stream.mask[0, 4]
+    assert stream.duration == pytest.approx(3 / 25)
+    assert stream.variant.deviations() == []
+    assert fapstream.read(text=fap_text(BASIC), strict=True) == stream
+
+
+@pytest.mark.parametrize(
+    ("text", "deviation"),
+    [
+        ("# made by hand\n" + fap_text(BASIC), "comment"),
+        (fap_text(BASIC).replace("\n0 1", "\n# between\n0 1", 1), "comment"),
+        (fap_text(BASIC).replace("\n", "\n\n", 2), "blank"),
+        (fap_text(BASIC, newline="\r\n"), "CRLF"),
+        ("\ufeff" + fap_text(BASIC), "byte-order"),
+        (fap_text(BASIC).replace(" ", "\t"), "tab"),
+        (fap_text(BASIC, header="2.1 AU Interpolation_1111.fap 25 {n}"), "name"),
+        (fap_text(BASIC, flags=69), "69 mask flags"),
+        (fap_text(BASIC, header=None), "no header"),
+        (fap_text(BASIC, header="2.0 old 25 {n}"), "version 2.0"),
+        (fap_text([(n + 1, v) for n, v in BASIC]), "start at 1"),
+        (fap_text([(0, BASIC[0][1]), (2, BASIC[1][1]), (3, BASIC[2][1])]), "skipped"),
+    ],
+)
+def test_every_variant_is_read_and_reported_and_strict_rejects_it(text, deviation):
+    stream = both(text)
+    assert stream.values[:, 2].tolist() == [100, 200, 300]
+    assert any(deviation.lower() in d.lower() for d in stream.variant.deviations()), (
+        stream.variant.deviations()
+    )
+    with pytest.raises(FapFormatError):
+        fapstream.read(text=text, strict=True)
+
+
+def test_sequence_name_with_spaces_and_a_windows_path():
+    stream = both(fap_text(BASIC, header=r"2.1 C:\Users\me\My Files\take 1 25 {n}"))
+    assert stream.name == r"C:\Users\me\My Files\take 1"
+    assert stream.fps == 25
+
+
+def test_headerless_file_gets_default_rate():
+    stream = both(fap_text(BASIC, header=None))
+    assert stream.fps == 25 and not stream.variant.header
+
+
+def test_frame_numbers_from_one_and_with_gaps_keep_their_timing():
+    stream = both(fap_text([(1, {3: 1}), (2, {3: 2}), (5, {3: 5})]))
+    assert stream.frame_numbers.tolist() == [1, 2, 5]
+    assert stream.times.tolist() == pytest.approx([0, 0.04, 0.16])
+    assert stream.duration == pytest.approx(5 / 25)
+
+
+def test_high_level_standard_layout():
+    text = fap_text(
+        [(0, {3: 10}), (1, {3: 20})],
+        viseme={0: [10, 1, 40, 0]},
+        expression={1: [1, 63, 3, 20, 0, 1]},
+    )
+    stream = both(text)
+    assert stream.variant.high_level_layout == "standard"
+    assert stream.viseme[0].tolist() == [10, 1, 40, 0]
+    assert stream.expression[1].tolist() == [1, 63, 3, 20, 0, 1]
+    assert stream.values[:, 2].tolist() == [10, 20]
+
+
+def test_high_level_compact_layout_from_token_counts():
+    text = fap_text([(0, {3: 10}), (1, {3: 20})], viseme={0: [7], 1: [3]}, expression={1: [4]})
+    stream = both(text)
+    assert stream.variant.high_level_layout == "compact"
+    assert stream.viseme[0].tolist() == [7, 0, 63, 0]  # one value: that viseme at full weight
+    assert stream.expression[1].tolist() == [4, 63, 0, 0, 0, 0]
+    assert stream.values[:, 2].tolist() == [10, 20]
+
+
+def test_compact_then_standard_is_an_error_naming_the_deciding_line():
+    text = fap_text([(0, {3: 1}), (1, {3: 2})], viseme={0: [7], 1: [7, 0, 63, 0]})
+    with pytest.raises(FapFormatError, match="decided at line 3") as caught:
+        fapstream.read(text=text)
+    assert caught.value.line == 5
+
+
+def test_xface_pre_encoded_viseme():
+    code = (10 * 10000 + 100000) + (2 * 100 + 1000) + (30 + 10)
+    stream = both(fap_text([(0, {3: 1})], viseme={0: [code]}))
+    assert stream.viseme[0].tolist() == [10, 2, 30, 0]
+
+
+def test_version_20_scaling_is_an_option():
+    text = fap_text([(0, {3: 400}), (1, {3: 410})], header="2.0 v 10 {n}")
+    assert both(text).values[:, 2].tolist() == [400, 410]
+    scaled = both(text, v20_scaling=True)
+    assert scaled.values[:, 2].tolist() == [20, 20]  # 410 / 20 = 20.5 rounds to even
+    assert scaled.variant.version_scaled
+    # ... and does nothing for a 2.1 file
+    assert both(fap_text(BASIC), v20_scaling=True).values[0, 2] == 100
+
+
+def test_decimal_values_are_rounded_and_reported():
+    text = fap_text(BASIC).replace("\n0 100 -20\n", "\n0 100.4 -20.6\n")
+    stream = fapstream.read(text=text)
+    assert stream.values[0, 2:4].tolist() == [100, -21]
+    assert stream.variant.decimal_values
+    with pytest.raises(FapFormatError, match="decimal"):
+        fapstream.read(text=text, strict=True)
+
+
+def test_header_frame_count_mismatch_warns_and_is_an_error_when_strict():
+    text = fap_text(BASIC, header="2.1 test 25 7")
+    with pytest.warns(FapFormatWarning, match="header says 7 frames, the file has 3"):
+        stream = fapstream.read(text=text)
+    assert len(stream) == 3
+    with pytest.raises(FapFormatError, match="header says 7"):
+        fapstream.read(text=text, strict=True)
+    with pytest.warns(FapFormatWarning):
+        list(fapstream.iter_frames(text=text))
+
+
+def test_header_count_may_be_the_span_of_frame_numbers():
+    text = fap_text([(0, {3: 1}), (2, {3: 2})], header="2.1 test 25 3")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert len(fapstream.read(text=text)) == 2
+
+
+@pytest.mark.parametrize(
+    ("text", "line", "words"),
+    [
+        (fap_text(BASIC).replace("0 100 -20", "0 1OO -20"), 3, "whole number"),
+        (fap_text(BASIC).replace("0 100 -20", "0 100"), 3, "expected 3 values"),
+        (fap_text(BASIC).replace("0 100 -20", "0 100 -20 7"), 3, "found 4"),
+        (
+            fap_text(BASIC).replace(mask_line([3, 4]), mask_line([3, 4]).replace("1", "2", 1), 1),
+            2,
+            "0 or 1",
+        ),
+        (fap_text(BASIC).replace(mask_line([3, 4]), mask_line([3, 4])[:-2], 1), 2, "68 flags"),
+        (fap_text(BASIC, header="2.1 test 0 {n}"), 1, "frame rate"),
+        (fap_text(BASIC, header="2.1 test -25 {n}"), 1, "frame rate"),
+        (fap_text(BASIC, header="2.1 test fast {n}"), 1, "frame rate"),
+        (fap_text(BASIC, header="2.1 test 25 many"), 1, "number of frames"),
+        (fap_text(BASIC, header="two test 25 {n}"), 1, "version"),
+        (fap_text(BASIC, header="2.1 25"), 1, "header"),
+        (fap_text([(0, {3: 1})], viseme={0: [15, 0, 0, 0]}), 3, "viseme_select1"),
+        (fap_text([(0, {3: 1})], viseme={0: [1, 2, 64, 0]}), 3, "viseme_blend"),
+        (fap_text([(0, {3: 1})], expression={0: [7, 1, 0, 0, 0, 0]}), 3, "expression_select1"),
+        (fap_text([(0, {3: 1})], expression={0: [1, 64, 0, 0, 0, 0]}), 3, "intensity1"),
+        (fap_text(BASIC).rsplit("\n", 2)[0] + "\n", 6, "truncated"),
+        (fap_text([(0, {3: 1}), (0, {3: 2})]), 5, "does not follow"),
+        (fap_text(BASIC).replace("0 100 -20", "0 100 - 20"), 3, "found 4"),
+        (fap_text(BASIC).replace("0 100 -20", "0 100 -+20"), 3, "whole number"),
+        (fap_text(BASIC).replace("0 100 -20", "0 99999999999 -20"), 3, "32 bits"),
+        ("", None, "empty"),
+        ("# nothing here\n\n", None, "empty"),
+    ],
+)
+def test_bad_input_names_file_line_and_what_was_expected(text, line, words):
+    for decode in (
+        lambda: fapstream.read(text=text),
+        lambda: list(fapstream.iter_frames(text=text)),
+    ):
+        with pytest.raises(FapFormatError) as caught:
+            decode()
+        error = caught.value
+        assert isinstance(error, ValueError)
+        assert error.filename == "<text>" and error.line == line, str(error)
+        assert words in str(error), str(error)
+
+
+def test_error_message_names_the_file(tmp_path):
+    path = tmp_path / "broken.fap"
+    path.write_text(fap_text(BASIC).replace("0 100 -20", "0 x -20"))
+    with pytest.raises(FapFormatError, match=r"broken\.fap:3: value 1: expected a whole number"):
+        fapstream.read(path)
+    with pytest.raises(FapFormatError, match="cannot read"):
+        fapstream.read(tmp_path / "missing.fap")
+
+
+def test_sources_path_text_file_binary_file(tmp_path):
+    text = fap_text(BASIC)
+    path = tmp_path / "a.fap"
+    path.write_text(text)
+    expected = fapstream.read(text=text)
+    assert fapstream.read(path) == expected
+    assert fapstream.read(str(path)) == expected
+    assert fapstream.read(io.StringIO(text)) == expected
+    assert fapstream.read(io.BytesIO(text.encode())) == expected
+    with open(path) as handle:
+        assert len(list(fapstream.iter_frames(handle))) == 3
+    with open(path, "rb") as handle:
+        assert len(list(fapstream.iter_frames(handle))) == 3
+    with pytest.raises(TypeError):
+        fapstream.read()
+
+
+def test_iter_frames_knows_the_header_before_the_first_frame(tmp_path):
+    path = tmp_path / "a.fap"
+    path.write_text(fap_text(BASIC, header="2.1 hello 10 {n}"))
+    with fapstream.iter_frames(path) as reader:
+        assert reader.header.name == "hello" and reader.fps == 10
+        first = next(iter(reader))
+        assert first.number == 0
+
+
+def test_hold_rule():
+    text = fap_text([(0, {3: 100}), (1, {4: 5}), (2, {3: 300})])
+    stream = both(text)
+    held = stream.held()
+    assert held.values[:, 2].tolist() == [100, 100, 300]  # FAP 3 held through frame 1
+    assert held.values[:, 3].tolist() == [0, 5, 5]  # FAP 4 is 0 before it is first sent
+    assert stream.values[1, 2] == 0  # raw arrays keep what was transmitted
+    assert not held.values.flags.writeable
+    holder = fapstream.Holder()
+    rows = [holder.update(frame).values.copy() for frame in fapstream.iter_frames(text=text)]
+    assert np.array_equal(np.array(rows), held.values)
+
+
+def test_slices_by_frame_and_by_time_start_in_the_held_state():
+    stream = fapstream.read(text=fap_text([(0, {3: 100}), (1, {4: 5}), (2, {3: 300}), (3, {4: 7})]))
+    tail = stream[1:]
+    assert len(tail) == 3 and tail.frame_numbers.tolist() == [0, 1, 2]
+    assert np.array_equal(tail.held().values, stream.held().values[1:])
+    assert tail.mask[0, 2]  # FAP 3 carried into the first frame
+    middle = stream.between(0.04, 0.12)
+    assert len(middle) == 2
+    assert np.array_equal(middle.held().values, stream.held().values[1:3])
+    assert len(stream.between(10)) == 0
+    with pytest.raises(TypeError):
+        stream[0]
+
+
+def test_from_frames():
+    values = np.zeros((4, 66), np.int32)
+    values[:, 0] = [0, 100, 200, 300]
+    stream = FapStream.from_frames(values, fps=30)
+    assert stream.mask[:, 2:].all() and not stream.mask[:, :2].any()
+    assert stream.values[:, 2].tolist() == [0, 100, 200, 300]
+    assert stream.duration == pytest.approx(4 / 30)
+    assert stream.name == "untitled"
+    viseme = np.array([[1, 2, 30, 0]] * 4)
+    assert FapStream.from_frames(values, viseme=viseme).mask[:, 0].all()
+    with pytest.raises(ValueError, match=r"\(N, 68\) or \(N, 66\)"):
+        FapStream.from_frames(np.zeros((4, 10)))
+    with pytest.raises(ValueError, match="viseme select1 must be in 0..14"):
+        FapStream.from_frames(values, viseme=np.array([[20, 0, 0, 0]] * 4))
+    with pytest.raises(ValueError, match="fps"):
+        FapStream.from_frames(values, fps=0)
+    with pytest.raises(ValueError, match="whole numbers"):
+        FapStream.from_frames(values + 0.5)
