@@ -13,12 +13,12 @@ import itertools
 import os
 import warnings
 from collections.abc import Iterator
-from pathlib import Path
 from typing import IO
 
 import numpy as np
 
 from fapstream import _fast
+from fapstream._atomic import atomic_output
 from fapstream._lines import DEFAULT_FPS, Frame, Header, LineDecoder, decode_lines
 from fapstream.errors import FapFormatError, FapFormatWarning, Problem
 from fapstream.stream import FapStream, Variant
@@ -274,15 +274,8 @@ def write(stream: FapStream, target: str | os.PathLike | IO[str]) -> None:
     if hasattr(target, "write"):
         _write_to(stream, target)
         return
-    path = Path(target)
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(temporary, "w", encoding="utf-8", newline="\n") as handle:
-            _write_to(stream, handle)
-        os.replace(temporary, path)
-    finally:
-        if temporary.exists():
-            temporary.unlink()
+    with atomic_output(target) as handle:
+        _write_to(stream, handle)
 
 
 def _write_to(stream: FapStream, out: IO[str]) -> None:

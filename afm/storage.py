@@ -1,0 +1,100 @@
+"""`save` and `load` for .afm files: the format version decides which module reads the archive."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from pathlib import Path
+from typing import IO
+
+from afm import _afm_v1
+from afm.errors import AFMFormatError
+from afm.model import AnimatableFaceModel
+from fapstream._atomic import atomic_output
+
+#: Largest total size of the arrays that `load` unpacks, unless told otherwise (2 GiB).
+DEFAULT_MAX_BYTES = 2 * 1024**3
+_MANIFEST_LIMIT = 64 * 1024**2
+_READERS = {1: _afm_v1.read}
+_LATEST = max(_READERS)
+
+
+def save(model: AnimatableFaceModel, target: str | os.PathLike | IO[bytes]) -> None:
+    """Write ``model`` as an .afm file (the newest format version), atomically for a path."""
+    if hasattr(target, "write"):
+        _write(model, target)
+        return
+    with atomic_output(target, binary=True) as handle:
+        _write(model, handle)
+
+
+def _write(model: AnimatableFaceModel, handle: IO[bytes]) -> None:
+    with zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as archive:
+        _afm_v1.write(model, archive)
+
+
+def load(
+    source: str | os.PathLike | IO[bytes], *, max_bytes: int = DEFAULT_MAX_BYTES
+) -> AnimatableFaceModel:
+    """Read an .afm file into memory (nothing is extracted to disk, nothing is unpickled).
+
+    Every member's shape, dtype and indices are checked, and the arrays may unpack to at most
+    ``max_bytes`` in all. Raises `AFMFormatError` for anything wrong: not a zip, truncated, a
+    missing or corrupt member, a wrong shape or dtype, an index out of bounds, an object array, an
+    oversized member, a format version newer than this afmplay reads.
+    """
+    filename = (
+        os.fspath(source)
+        if isinstance(source, (str, os.PathLike))
+        else getattr(source, "name", "<afm>")
+    )
+    filename = str(filename)
+    try:
+        if isinstance(source, (str, os.PathLike)):
+            data = Path(source).read_bytes()
+        else:
+            data = source.read()
+    except OSError as error:
+        raise AFMFormatError(f"cannot read: {error.strerror}", filename) from None
+    try:
+        archive = zipfile.ZipFile(io.BytesIO(data))
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as error:
+        raise AFMFormatError(
+            f"not an .afm file (not a readable zip archive: {error})", filename
+        ) from None
+    with archive:
+        manifest = _manifest(archive, filename)
+        version = manifest.get("version")
+        if manifest.get("format") != _afm_v1.FORMAT:
+            raise AFMFormatError(f"not an .afm file (format {manifest.get('format')!r})", filename)
+        if not isinstance(version, int) or isinstance(version, bool) or version < 1:
+            raise AFMFormatError(f"manifest: bad format version {version!r}", filename)
+        if version > _LATEST:
+            raise AFMFormatError(
+                f"written in .afm format version {version}; this afmplay reads up to version "
+                f"{_LATEST}: upgrade afmplay to load it",
+                filename,
+            )
+        return _READERS[version](archive, manifest, filename, max_bytes)
+
+
+def _manifest(archive: zipfile.ZipFile, filename: str) -> dict:
+    try:
+        info = archive.getinfo("manifest.json")
+    except KeyError:
+        raise AFMFormatError(
+            "not an .afm file (no manifest.json in the archive)", filename
+        ) from None
+    if info.file_size > _MANIFEST_LIMIT:
+        raise AFMFormatError("manifest.json is implausibly large", filename)
+    try:
+        with archive.open(info) as handle:
+            text = handle.read(_MANIFEST_LIMIT + 1)
+        manifest = json.loads(text)
+    except _afm_v1.ARCHIVE_ERRORS as error:
+        raise AFMFormatError(f"manifest.json cannot be read: {error}", filename) from None
+    if not isinstance(manifest, dict):
+        raise AFMFormatError("manifest.json must hold an object", filename)
+    return manifest

@@ -1,0 +1,256 @@
+"""Blending against a direct numpy reference, rigid motion, and the Animator API."""
+
+import numpy as np
+import pytest
+from afmmodels import random_model
+
+import afm
+import fapstream
+from player import Animator, Rig, head_rotation, rotation_matrices
+
+
+def reference_curve(value: float, refs: list[float], deltas: list[np.ndarray]) -> np.ndarray:
+    """Piecewise-linear through (0, 0) and (ref_i, D_i), extended past the ends; written plainly."""
+    nodes = [0.0, *refs]
+    values = [np.zeros_like(deltas[0]), *deltas]
+    order = np.argsort(nodes)
+    nodes = [nodes[i] for i in order]
+    values = [values[i] for i in order]
+    for k in range(len(nodes) - 1):
+        a, b = nodes[k], nodes[k + 1]
+        last = k == len(nodes) - 2
+        if value <= b or last:
+            if value < a and k > 0:
+                continue
+            t = (value - a) / (b - a)
+            return values[k] + t * (values[k + 1] - values[k])
+    raise AssertionError
+
+
+def rodrigues(axis, angle):
+    axis = np.asarray(axis, float)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def reference_positions(model: afm.AnimatableFaceModel, values, viseme, expression) -> dict:
+    """The composition rule, part by part, with loops and dense arrays."""
+    out = {name: part.vertices.astype(np.float64).copy() for name, part in model.parts.items()}
+    for number, keys in model.fap_targets.items():
+        for name, part in model.parts.items():
+            dense = []
+            for key in keys:
+                d = np.zeros((len(part), 3))
+                if name in key.displacements:
+                    disp = key.displacements[name]
+                    d[disp.indices] = disp.deltas
+                dense.append(d)
+            out[name] += reference_curve(
+                float(values[number - 1]), [k.reference for k in keys], dense
+            )
+    weights = {}
+    for select, w in ((viseme[0], viseme[2] / 63), (viseme[1], 1 - viseme[2] / 63)):
+        if select:
+            weights[("v", select)] = weights.get(("v", select), 0) + w
+    for select, intensity in ((expression[0], expression[1]), (expression[2], expression[3])):
+        if select:
+            weights[("e", select)] = weights.get(("e", select), 0) + intensity / 63
+    for (kind, number), w in weights.items():
+        target = (model.visemes if kind == "v" else model.expressions).get(number)
+        if target is None:
+            continue
+        for name, disp in target.displacements.items():
+            out[name][disp.indices] += w * disp.deltas
+    for channel in model.rigid:
+        amount = values[channel.fap - 1] * channel.per_unit
+        p = out[channel.part]
+        if channel.kind == "rotate":
+            out[channel.part] = (p - channel.pivot) @ rodrigues(
+                channel.axis, amount
+            ).T + channel.pivot
+        else:
+            out[channel.part] = p + amount * np.asarray(channel.axis)
+    pitch, yaw, roll = (values[k] * 1e-5 for k in (47, 48, 49))
+    r = rodrigues([0, 1, 0], yaw) @ rodrigues([1, 0, 0], pitch) @ rodrigues([0, 0, 1], roll)
+    for name in out:
+        out[name] = (out[name] - model.head_pivot) @ r.T + model.head_pivot
+    return out
+
+
+def random_frames(model, rng, n):
+    values = np.zeros((n, 68))
+    for number in model.fap_targets:
+        values[:, number - 1] = rng.uniform(-3000, 3000, n)
+    values[:, 22] = rng.uniform(-50000, 50000, n)
+    values[:, 24] = rng.uniform(-50000, 50000, n)
+    values[:, 26] = rng.uniform(-300, 300, n)
+    values[:, 47:50] = rng.uniform(-40000, 40000, (n, 3))
+    viseme = np.stack(
+        [rng.integers(0, 15, n), rng.integers(0, 15, n), rng.integers(0, 64, n), np.zeros(n)], 1
+    )
+    expression = np.stack(
+        [
+            rng.integers(0, 7, n),
+            rng.integers(0, 64, n),
+            rng.integers(0, 7, n),
+            rng.integers(0, 64, n),
+        ]
+        + [np.zeros(n)] * 2,
+        1,
+    )
+    return values, viseme.astype(np.int64), expression.astype(np.int64)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_blending_matches_the_reference(seed):
+    model = random_model(seed)
+    rig = Rig(model)
+    rng = np.random.default_rng(100 + seed)
+    values, viseme, expression = random_frames(model, rng, 6)
+    batch = rig.batch(values, viseme, expression)
+    for f in range(len(values)):
+        expected = reference_positions(model, values[f], viseme[f], expression[f])
+        single = rig.positions(values[f], viseme[f], expression[f])
+        for name, rows in rig.part_slices.items():
+            scale = max(1.0, np.abs(expected[name]).max())
+            np.testing.assert_allclose(single[rows], expected[name], atol=2e-5 * scale)
+            np.testing.assert_allclose(batch[f, rows], single[rows], atol=2e-5 * scale)
+
+
+def test_zero_faps_give_the_neutral_face_exactly():
+    model = random_model(1)
+    rig = Rig(model)
+    frame = rig.positions(np.zeros(68), np.zeros(4, np.int64), np.zeros(6, np.int64))
+    for name, rows in rig.part_slices.items():
+        assert np.array_equal(frame[rows], model.parts[name].vertices)
+
+
+def single_key_model(reference: float) -> afm.AnimatableFaceModel:
+    base = random_model(2)
+    key = afm.MorphKey({"skin": afm.Displacement([4], [[1.0, 2.0, 3.0]])}, reference=reference)
+    return afm.AnimatableFaceModel(
+        list(base.parts.values()), base.fdps, base.fapu, fap_targets={3: [key]}
+    )
+
+
+@pytest.mark.parametrize("reference", [1024.0, -600.0])
+def test_one_key_is_value_over_reference_on_both_sides(reference):
+    rig = Rig(single_key_model(reference))
+    for value in (-2 * reference, -0.5 * reference, 0.25 * reference, 3 * reference):
+        values = np.zeros(68)
+        values[2] = value
+        assert rig.curves.weights(values)[0] == pytest.approx(value / reference)
+        moved = rig.positions(values, np.zeros(4, np.int64), np.zeros(6, np.int64))
+        np.testing.assert_allclose(
+            moved[4] - rig.neutral[4], np.array([1.0, 2.0, 3.0]) * value / reference, rtol=1e-5
+        )
+
+
+def test_rigid_rotation_keeps_lengths_and_pivot():
+    model = random_model(3)
+    rig = Rig(model)
+    values = np.zeros(68)
+    values[22] = 70000  # yaw_l_eyeball, 0.7 rad
+    eye = rig.part_slices["eye_l"]
+    moved = rig.positions(values, np.zeros(4, np.int64), np.zeros(6, np.int64))[eye]
+    neutral = model.parts["eye_l"].vertices
+    pivot = np.array([30.0, 40.0, 50.0])
+    np.testing.assert_allclose(
+        np.linalg.norm(moved - pivot, axis=1), np.linalg.norm(neutral - pivot, axis=1), rtol=1e-5
+    )
+    assert not np.allclose(moved, neutral)
+    r = rotation_matrices(np.array([0.0, 1.0, 0.0]), np.array([0.7]))[0]
+    assert np.allclose(r @ r.T, np.eye(3)) and np.isclose(np.linalg.det(r), 1)
+
+
+def test_head_rotation_signs_follow_the_standard():
+    # +yaw turns the gaze (+z) to the face's left (+x); +pitch looks down; +roll tips to the right.
+    gaze = np.array([0.0, 0.0, 1.0])
+    up = np.array([0.0, 1.0, 0.0])
+    assert (head_rotation(np.array([0.0]), np.array([0.2]), np.array([0.0]))[0] @ gaze)[0] > 0
+    assert (head_rotation(np.array([0.2]), np.array([0.0]), np.array([0.0]))[0] @ gaze)[1] < 0
+    assert (head_rotation(np.array([0.0]), np.array([0.0]), np.array([0.2]))[0] @ up)[0] < 0
+
+
+def test_head_rotation_keeps_the_pivot_and_lengths():
+    model = random_model(4)
+    rig = Rig(model)
+    values = np.zeros(68)
+    values[47:50] = [20000, -30000, 10000]
+    moved = rig.positions(values, np.zeros(4, np.int64), np.zeros(6, np.int64))
+    pivot = model.head_pivot
+    np.testing.assert_allclose(
+        np.linalg.norm(moved - pivot, axis=1),
+        np.linalg.norm(rig.neutral - pivot, axis=1),
+        rtol=1e-5,
+    )
+
+
+def stream_for(model, n=10, fps=25.0):
+    rng = np.random.default_rng(7)
+    values, viseme, expression = random_frames(model, rng, n)
+    viseme[:, 0] = 3
+    viseme[:, 1] = 0
+    return fapstream.FapStream.from_frames(
+        np.round(values).astype(np.int32), fps=fps, viseme=viseme, expression=expression
+    )
+
+
+def test_animator_at_the_stream_rate_gives_the_stream_frames():
+    model = random_model(5)
+    stream = stream_for(model)
+    animator = Animator(model, stream)
+    assert len(animator) == len(stream)
+    rig = animator.rig
+    held = stream.held()
+    batch = animator.batch()
+    poses = list(animator.frames(chunk=3))
+    assert [p.index for p in poses] == list(range(len(stream)))
+    for f, pose in enumerate(poses):
+        expected = rig.positions(held.values[f].astype(float), held.viseme[f], held.expression[f])
+        np.testing.assert_allclose(pose.stacked, expected, atol=1e-3)
+        np.testing.assert_allclose(batch[f], expected, atol=1e-3)
+        assert set(pose.positions) == set(model.parts)
+        assert pose.time == pytest.approx(f / 25)
+    np.testing.assert_allclose(animator.pose_at(0.2).stacked, batch[5], atol=1e-3)
+
+
+def test_animator_at_another_rate_interpolates_low_level_faps():
+    model = random_model(6)
+    values = np.zeros((3, 68), np.int32)
+    number = next(iter(model.fap_targets))
+    values[:, number - 1] = [0, 1000, 0]
+    stream = fapstream.FapStream.from_frames(values, fps=10)
+    animator = Animator(model, stream, fps=20)
+    assert len(animator) == 6  # 0.3 s at 20 fps
+    low, _, _ = animator.values_at(animator.times())
+    assert low[:, number - 1].tolist() == pytest.approx([0, 500, 1000, 500, 0, 0])
+
+
+def test_selects_hold_and_blend_interpolates_while_they_stay():
+    model = random_model(7)
+    values = np.zeros((3, 68), np.int32)
+    viseme = np.array([[3, 0, 63, 0], [3, 0, 0, 0], [5, 0, 63, 0]])
+    stream = fapstream.FapStream.from_frames(values, fps=10, viseme=viseme)
+    _, vis, _ = Animator(model, stream, fps=20).values_at(np.array([0.05, 0.15]))
+    assert vis[0].tolist() == pytest.approx([3, 0, 31.5, 0])  # same selects: blend interpolated
+    assert vis[1].tolist() == pytest.approx([3, 0, 0, 0])  # select changes at 0.2: held
+
+
+def test_live_mode_follows_pushed_frames_and_holds():
+    model = random_model(8)
+    live = Animator.live(model)
+    number = next(iter(model.fap_targets))
+    first = live.push({number: 700})
+    held = live.push({})
+    assert np.array_equal(first.stacked, held.stacked)
+    values = np.zeros(68)
+    values[number - 1] = 700
+    expected = Rig(model).positions(values, np.zeros(4, np.int64), np.zeros(6, np.int64))
+    np.testing.assert_allclose(first.stacked, expected, atol=1e-5)
+    text = fapstream.format_stream(stream_for(model, n=3))
+    for frame in fapstream.iter_frames(text=text):
+        pose = live.push(frame)
+    assert pose.index == 4
+    with pytest.raises(KeyError):
+        live.push({"no_such_fap": 1})
