@@ -32,11 +32,17 @@ class Welded:
         return len(self.representative) - len(self.vertices)
 
 
-def weld(vertices: np.ndarray, triangles: np.ndarray, tolerance: float | None = None) -> Welded:
+def weld(
+    vertices: np.ndarray,
+    triangles: np.ndarray,
+    tolerance: float | None = None,
+    keep_apart: np.ndarray | None = None,
+) -> Welded:
     """Merge vertices closer than ``tolerance`` (default: 1e-6 of the bounding-box diagonal).
 
     The first vertex in file order of each group stands for the group, so a welded vertex keeps the
-    position of a real one.
+    position of a real one. Vertices flagged in ``keep_apart`` (V,) bool are never merged: two
+    lips that meet in a row of coincident vertices must stay two lips.
     """
     from scipy.spatial import cKDTree
 
@@ -48,6 +54,8 @@ def weld(vertices: np.ndarray, triangles: np.ndarray, tolerance: float | None = 
         diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0)))
         tolerance = 1e-6 * diagonal if diagonal > 0 else 1e-12
     pairs = cKDTree(vertices).query_pairs(tolerance, output_type="ndarray")
+    if keep_apart is not None and len(pairs):
+        pairs = pairs[~(keep_apart[pairs[:, 0]] | keep_apart[pairs[:, 1]])]
     labels = components(
         len(vertices), np.column_stack([pairs, pairs[:, :1]]) if len(pairs) else None
     )
