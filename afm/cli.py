@@ -19,6 +19,7 @@ import fapstream
 # name -> "module:attribute" of a click command, imported on first use.
 LAZY_COMMANDS = {
     "snapshot": ("player.snapshot:command", "Render a still of one pose of a face model to PNG."),
+    "head": ("afm.head.cli:command", "Generate the procedural human head (OBJ + FDP)."),
 }
 
 
