@@ -7,5 +7,15 @@ which import VTK only when used.
 
 from player.animator import Animator, LiveAnimator, Pose
 from player.blend import Rig, head_rotation, rotation_matrices
+from player.render import Renderer, RenderOptions
 
-__all__ = ["Animator", "LiveAnimator", "Pose", "Rig", "head_rotation", "rotation_matrices"]
+__all__ = [
+    "Animator",
+    "LiveAnimator",
+    "Pose",
+    "RenderOptions",
+    "Renderer",
+    "Rig",
+    "head_rotation",
+    "rotation_matrices",
+]

@@ -1,0 +1,434 @@
+"""The ``afmplay`` command: play a FAP stream on a face model into a video, offscreen.
+
+Everything heavy (VTK, the model, the encoder) is loaded inside the command, so that ``--help``
+and option errors answer at once. Library errors become one-line `click.ClickException` s here.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+import warnings
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import click
+
+from player.cameras import Camera, parse_camera
+from player.render import ANTI_ALIASING, RenderOptions
+from player.video import DEFAULT_PRESET, DEFAULT_QUALITY, PRESETS
+
+DEFAULT_BACKGROUND = "#292a2d"
+MAX_SIDE = 8192  # beyond what most OpenGL drivers give an offscreen framebuffer
+MIN_SIDE = 16
+
+
+class SizeType(click.ParamType):
+    """``WIDTHxHEIGHT`` in pixels, e.g. 640x480."""
+
+    name = "WxH"
+
+    def convert(self, value, param, ctx) -> tuple[int, int]:
+        if isinstance(value, tuple):
+            return value
+        text = str(value).strip().lower()
+        parts = text.split("x")
+        if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+            self.fail(f"{value!r} is not WIDTHxHEIGHT in pixels (e.g. 640x480)", param, ctx)
+        width, height = (int(p) for p in parts)
+        if not (MIN_SIDE <= width <= MAX_SIDE and MIN_SIDE <= height <= MAX_SIDE):
+            self.fail(
+                f"{width}x{height}: each side must be {MIN_SIDE}..{MAX_SIDE} pixels", param, ctx
+            )
+        return width, height
+
+
+class CameraType(click.ParamType):
+    """A camera name, or POSITION:FOCAL[:VIEWUP[:ANGLE]]."""
+
+    name = "CAMERA"
+
+    def convert(self, value, param, ctx) -> str | Camera:
+        if isinstance(value, Camera):
+            return value
+        try:
+            return parse_camera(str(value))
+        except ValueError as error:
+            self.fail(str(error), param, ctx)
+
+
+class ColorType(click.ParamType):
+    """A colour: a name, #rrggbb or R,G,B."""
+
+    name = "COLOR"
+
+    def convert(self, value, param, ctx) -> tuple[float, float, float]:
+        from player.render import parse_color
+
+        try:
+            return parse_color(value)
+        except ValueError as error:
+            self.fail(str(error), param, ctx)
+
+
+SIZE = SizeType()
+CAMERA = CameraType()
+COLOR = ColorType()
+
+
+def existing_file(path: Path, what: str) -> Path:
+    """``path`` if it is a readable file, else a one-line ClickException."""
+    if not path.exists():
+        raise click.ClickException(f"{path}: no such {what} file")
+    if not path.is_file():
+        raise click.ClickException(f"{path}: not a file (a {what} file was expected)")
+    if not os.access(path, os.R_OK):
+        raise click.ClickException(f"{path}: cannot read this {what} file (permission denied)")
+    return path
+
+
+def writable_folder(target: Path) -> None:
+    """A ClickException unless ``target``'s folder exists and can be written to."""
+    folder = target.parent
+    if not folder.is_dir():
+        raise click.ClickException(f"{target}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise click.ClickException(f"{target}: cannot write into {folder} (permission denied)")
+
+
+def load_model(path: Path):
+    """The .afm model, or a ClickException naming what is wrong with the file."""
+    import afm
+
+    existing_file(path, "face model")
+    try:
+        return afm.load(path)
+    except afm.AFMError as error:
+        raise click.ClickException(str(error)) from None
+
+
+def load_stream(path: Path, quiet: bool):
+    """The FAP stream, its warnings echoed (unless ``quiet``), or a ClickException."""
+    import fapstream
+
+    existing_file(path, "FAP stream")
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", fapstream.FapFormatWarning)
+            stream = fapstream.read(path)
+    except fapstream.FapFormatError as error:
+        raise click.ClickException(str(error)) from None
+    except UnicodeDecodeError:
+        raise click.ClickException(f"{path}: not a text .fap file") from None
+    if not quiet:
+        for warning in caught:
+            click.echo(f"warning: {warning.message}", err=True)
+    return stream
+
+
+def frame_range(animator, start: float, end: float | None) -> tuple[int, int, float]:
+    """(first frame, stop frame, video duration in seconds) for --start/--end.
+
+    Both are rounded to whole frames, so the audio can be cut at exactly the first frame's time.
+    """
+    fps, total, duration = animator.fps, len(animator), animator.duration
+    if total == 0:
+        raise click.ClickException("the stream has no frames")
+    if end is not None and end <= start:
+        raise click.ClickException(f"--end ({end:g} s) must be after --start ({start:g} s)")
+    first = int(round(start * fps))
+    if first >= total:
+        raise click.ClickException(
+            f"--start {start:g} s is at or past the stream's end ({duration:.3f} s)"
+        )
+    end_time = duration if end is None else min(end, duration)
+    stop = min(total, max(first + 1, math.ceil(end_time * fps - 1e-9)))
+    return first, stop, (stop - first) / fps
+
+
+HELP_EPILOG = """\b
+Examples:
+  afmplay face.afm speech.fap -o talk.mp4 --audio speech.wav
+  afmplay face.afm speech.fap -o talk.gif --size 320x240 --camera profile_left
+  afmplay face.afm speech.fap --frames-dir frames/ --start 2 --end 4 --fps 50
+
+\b
+Timing: the video covers --start to --end (default: the whole stream), both
+rounded to whole frames, at --fps (default: the stream's rate; other rates
+interpolate the FAPs), so it lasts as long as the stream whatever the rate.
+\b
+Audio (MP4 only) starts with the video, read from --start on. A longer sound
+is cut at the video's end; a shorter one is followed by silence and the video
+keeps its full length.
+\b
+Rendering is offscreen: no display or GPU is needed, only an offscreen OpenGL
+(EGL or OSMesa). On Debian/Ubuntu: apt-get install libegl1 libegl-mesa0
+libgl1-mesa-dri (or libosmesa6).
+"""
+
+
+@click.command(
+    context_settings={"help_option_names": ["-h", "--help"]},
+    epilog=HELP_EPILOG,
+)
+@click.argument("face", type=click.Path(dir_okay=False, path_type=Path), metavar="FACE.afm")
+@click.argument("stream", type=click.Path(dir_okay=False, path_type=Path), metavar="STREAM.fap")
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="The video to write: .mp4 (H.264, with --audio) or .gif.",
+)
+@click.option(
+    "--audio",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Sound to mux into the MP4 (WAV, MP3, or anything ffmpeg reads).",
+)
+@click.option(
+    "--size", type=SIZE, metavar="WxH", default="640x480", show_default=True, help="Frame size."
+)
+@click.option(
+    "--fps",
+    type=click.FloatRange(min=0, min_open=True, max=240),
+    metavar="FPS",
+    help="Frames per second of the video [default: the stream's].",
+)
+@click.option(
+    "--start",
+    type=click.FloatRange(min=0),
+    metavar="SECONDS",
+    default=0.0,
+    help="Start this many seconds into the stream.",
+)
+@click.option(
+    "--end",
+    type=click.FloatRange(min=0),
+    metavar="SECONDS",
+    help="Stop at this time in the stream.",
+)
+@click.option(
+    "--camera",
+    type=CAMERA,
+    default="front",
+    show_default=True,
+    metavar="CAMERA",
+    help="front, three_quarter_left, three_quarter_right, profile_left or profile_right "
+    "(left = the face's own left), or POSITION:FOCAL[:VIEWUP[:ANGLE]] such as 0,0,500:0,0,0.",
+)
+@click.option(
+    "--background",
+    type=COLOR,
+    default=DEFAULT_BACKGROUND,
+    show_default=True,
+    help="Background colour: a name, #rrggbb or R,G,B.",
+)
+@click.option(
+    "--anti-aliasing",
+    type=click.Choice(ANTI_ALIASING),
+    default="none",
+    show_default=True,
+    help="Smooth edges: on a CPU, fxaa makes a frame 2-3 times slower, msaa 3-4 times.",
+)
+@click.option(
+    "--quality",
+    type=click.IntRange(0, 51),
+    metavar="CRF",
+    default=DEFAULT_QUALITY,
+    show_default=True,
+    help="MP4 quality as x264's CRF, 0..51: lower is better and bigger (18-23 is usual).",
+)
+@click.option(
+    "--preset",
+    type=click.Choice(PRESETS),
+    default=DEFAULT_PRESET,
+    show_default=True,
+    help="x264 speed preset: slower ones make smaller files of the same quality.",
+)
+@click.option(
+    "--frames-dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Also (or only) write every frame as PNG into this folder (frame_000000.png, ...).",
+)
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar, no summary, no warnings.")
+@click.version_option(package_name="afmplay", prog_name="afmplay")
+def main(
+    face: Path,
+    stream: Path,
+    output: Path | None,
+    audio: Path | None,
+    size: tuple[int, int],
+    fps: float | None,
+    start: float,
+    end: float | None,
+    camera: str | Camera,
+    background: tuple[float, float, float],
+    anti_aliasing: str,
+    quality: int,
+    preset: str,
+    frames_dir: Path | None,
+    quiet: bool,
+) -> None:
+    """Play STREAM.fap (MPEG-4 facial animation parameters) on FACE.afm into a video.
+
+    The output appears only when complete: an error or Ctrl-C leaves no partial file.
+    """
+    from player import backend as backends
+    from player.video import UnsupportedFormatError, output_format
+
+    if output is None and frames_dir is None:
+        raise click.UsageError("give -o OUTPUT (.mp4 or .gif), --frames-dir DIR, or both")
+    kind = None
+    if output is not None:
+        try:
+            kind = output_format(output)
+        except UnsupportedFormatError as error:
+            raise click.ClickException(str(error)) from None
+    if audio is not None:
+        if kind != "mp4":
+            raise click.ClickException("--audio needs an MP4 output (-o NAME.mp4)")
+        existing_file(audio, "audio")
+    existing_file(face, "face model")
+    existing_file(stream, "FAP stream")
+    for target in (output, frames_dir):
+        if target is not None:
+            writable_folder(target)
+
+    # Probing OpenGL takes a subprocess and about half a second: do it while the files load
+    # and VTK is imported.
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        probing = pool.submit(backends.find_backend)
+        fap_stream = load_stream(stream, quiet)
+        model = load_model(face)
+        from player.render import preload
+
+        preload()
+        try:
+            found = probing.result()
+        except backends.BackendError as error:
+            raise click.ClickException(str(error)) from None
+
+    from player.animator import Animator
+
+    animator = Animator(model, fap_stream, fps=fps)
+    first, stop, duration = frame_range(animator, start, end)
+    if kind == "gif" and animator.fps > 50 and not quiet:
+        click.echo("note: browsers play GIFs faster than 50 fps too slowly; try --fps 25", err=True)
+    looks = RenderOptions(
+        size=size, camera=camera, background=background, anti_aliasing=anti_aliasing
+    )
+    started = time.perf_counter()
+    written = render_video(
+        animator,
+        first,
+        stop,
+        looks,
+        output=output,
+        audio=audio,
+        frames_dir=frames_dir,
+        quality=quality,
+        preset=preset,
+        quiet=quiet,
+    )
+    if not quiet:
+        elapsed = time.perf_counter() - started
+        where = " and ".join(str(p) for p in (output, frames_dir) if p is not None)
+        sound = f", audio from {audio}" if audio is not None else ""
+        click.echo(
+            f"wrote {where}: {written} frames {size[0]}x{size[1]} at {animator.fps:g} fps, "
+            f"{duration:.2f} s{sound}; {elapsed:.1f} s ({written / elapsed:.1f} fps, {found})",
+            err=True,
+        )
+
+
+def render_video(
+    animator,
+    first: int,
+    stop: int,
+    looks: RenderOptions,
+    *,
+    output: Path | None = None,
+    audio: Path | None = None,
+    frames_dir: Path | None = None,
+    quality: int = DEFAULT_QUALITY,
+    preset: str = DEFAULT_PRESET,
+    quiet: bool = False,
+) -> int:
+    """Render frames ``first`` .. ``stop`` - 1 into the outputs; returns the frame count.
+
+    The writers publish their files only after the last frame; any error (or Ctrl-C) aborts
+    them all, so nothing partial is left.
+    """
+    from player.backend import BackendError
+    from player.render import Renderer
+    from player.video import Mp4Writer, PngSequenceWriter, VideoError, open_writer
+
+    fps, size = animator.fps, looks.size
+    try:
+        renderer = Renderer(animator.rig, looks)
+    except BackendError as error:
+        raise click.ClickException(str(error)) from None
+    writers = []
+    try:
+        with renderer:
+            if output is not None:
+                writers.append(
+                    open_writer(
+                        output,
+                        size,
+                        fps,
+                        duration=(stop - first) / fps,
+                        audio=audio,
+                        audio_start=first / fps,
+                        quality=quality,
+                        preset=preset,
+                    )
+                )
+                if isinstance(writers[-1], Mp4Writer) and writers[-1].output_size != size:
+                    w, h = writers[-1].output_size
+                    if not quiet:
+                        click.echo(f"note: MP4 needs even sizes; writing {w}x{h}", err=True)
+            if frames_dir is not None:
+                writers.append(PngSequenceWriter(frames_dir, size))
+            _play(animator, first, stop, renderer, writers, quiet)
+        for writer in writers:
+            writer.close()
+    except (VideoError, FileExistsError) as error:
+        raise click.ClickException(str(error)) from None
+    except OSError as error:
+        where = f"{error.filename}: " if error.filename else ""
+        raise click.ClickException(f"{where}{error.strerror or error}") from None
+    finally:
+        for writer in writers:
+            writer.abort()
+    return stop - first
+
+
+def _play(animator, first: int, stop: int, renderer, writers, quiet: bool) -> None:
+    total = stop - first
+    started = time.perf_counter()
+
+    def rate(done: int | None) -> str:
+        if not done:
+            return ""
+        return f"{done / max(time.perf_counter() - started, 1e-9):.1f} fps"
+
+    with click.progressbar(
+        length=total,
+        label="rendering",
+        show_eta=True,
+        show_pos=True,
+        item_show_func=rate,
+        file=sys.stderr,
+        hidden=quiet,
+    ) as bar:
+        for done, pose in enumerate(animator.frames(first, stop), start=1):
+            image = renderer.render(pose)
+            for writer in writers:
+                writer.write(image)
+            bar.update(1, done)
+
+
+if __name__ == "__main__":
+    main()
