@@ -8,8 +8,10 @@ imported only when invoked, so that ``afm info`` starts quickly and ``afm`` impo
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
+from collections.abc import Iterator
 
 import click
 
@@ -20,6 +22,10 @@ import fapstream
 LAZY_COMMANDS = {
     "snapshot": ("player.snapshot:command", "Render a still of one pose of a face model to PNG."),
     "head": ("afm.head.cli:command", "Generate the procedural human head (OBJ + FDP)."),
+    "anatomy": (
+        "player.anatomy_picture:command",
+        "Picture the anatomical model (skin layers, muscles, jaw) of a mesh.",
+    ),
 }
 
 
@@ -53,12 +59,19 @@ def main() -> None:
     """Animatable Face Models (.afm): inspect, build, render."""
 
 
+@contextlib.contextmanager
+def user_errors() -> Iterator[None]:
+    """Inside a command: a mistake in the user's input becomes a one-line error, not a traceback."""
+    try:
+        yield
+    except (afm.AFMError, fapstream.FapFormatError) as error:
+        raise click.ClickException(str(error)) from None
+
+
 def load_model(path: str) -> afm.AnimatableFaceModel:
     """`afm.load` for commands: a user mistake becomes a one-line error."""
-    try:
+    with user_errors():
         return afm.load(path)
-    except afm.AFMFormatError as error:
-        raise click.ClickException(str(error)) from None
 
 
 def describe(model: afm.AnimatableFaceModel) -> dict:

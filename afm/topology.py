@@ -36,13 +36,14 @@ def weld(
     vertices: np.ndarray,
     triangles: np.ndarray,
     tolerance: float | None = None,
-    keep_apart: np.ndarray | None = None,
+    sides: np.ndarray | None = None,
 ) -> Welded:
     """Merge vertices closer than ``tolerance`` (default: 1e-6 of the bounding-box diagonal).
 
     The first vertex in file order of each group stands for the group, so a welded vertex keeps the
-    position of a real one. Vertices flagged in ``keep_apart`` (V,) bool are never merged: two
-    lips that meet in a row of coincident vertices must stay two lips.
+    position of a real one. ``sides`` (V,) int keeps apart vertices on different sides of a slit:
+    two vertices with different non-zero sides are never merged (two lips that meet in a row of
+    coincident vertices must stay two lips, though each lip's own seam copies still weld).
     """
     from scipy.spatial import cKDTree
 
@@ -54,8 +55,9 @@ def weld(
         diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0)))
         tolerance = 1e-6 * diagonal if diagonal > 0 else 1e-12
     pairs = cKDTree(vertices).query_pairs(tolerance, output_type="ndarray")
-    if keep_apart is not None and len(pairs):
-        pairs = pairs[~(keep_apart[pairs[:, 0]] | keep_apart[pairs[:, 1]])]
+    if sides is not None and len(pairs):
+        a, b = sides[pairs[:, 0]], sides[pairs[:, 1]]
+        pairs = pairs[(a == 0) | (b == 0) | (a == b)]
     labels = components(
         len(vertices), np.column_stack([pairs, pairs[:, :1]]) if len(pairs) else None
     )
@@ -128,3 +130,28 @@ def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
         np.add.at(normals, triangles[:, k], face)
     length = np.linalg.norm(normals, axis=1, keepdims=True)
     return normals / np.where(length > 0, length, 1.0)
+
+
+def subdivide(vertices: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Split every triangle in four at its edge midpoints (a smoother mesh of the same shape).
+
+    The original vertices keep their indices, so feature points still name the same vertices;
+    the midpoints follow them.
+    """
+    vertices = np.asarray(vertices, dtype=np.float64)
+    triangles = np.asarray(triangles, dtype=np.int64)
+    unique, _ = edges(triangles)
+    key = {tuple(e): len(vertices) + k for k, e in enumerate(unique.tolist())}
+    midpoints = 0.5 * (vertices[unique[:, 0]] + vertices[unique[:, 1]])
+
+    def mid(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.array(
+            [key[(min(x, y), max(x, y))] for x, y in zip(a.tolist(), b.tolist(), strict=True)]
+        )
+
+    a, b, c = triangles.T
+    ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
+    out = np.concatenate(
+        [np.column_stack(t) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))]
+    )
+    return np.concatenate([vertices, midpoints]), out

@@ -1,0 +1,621 @@
+"""The anatomical face model: skin lattice, muscles, skull, jaw and eyes, and its solver.
+
+>>> anatomy = build_anatomy(skin, points)                                   # doctest: +SKIP
+>>> moved = anatomy.solve({"zygomaticus_major_l": 0.6}, jaw=JawPose(open=0.2))  # doctest: +SKIP
+
+``moved`` is (V, 3): the skin part's vertices at the new equilibrium.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from afm.builder import muscles as M
+from afm.builder.geometry import fit_sphere
+from afm.builder.params import BuilderParams
+from afm.builder.skull import Eyeball, Jaw, JawPose, below_the_bite, build_jaw
+from afm.builder.solver import (
+    Constraints,
+    DynamicSystem,
+    SolveStats,
+    equilibrium,
+    internal_forces,
+)
+from afm.builder.tissue import (
+    DERMIS,
+    HYPODERMIS,
+    SKULL,
+    NodeLayers,
+    Springs,
+    Tetrahedra,
+    connect,
+    node_masses,
+    place_nodes,
+    tetrahedra,
+)
+from afm.errors import AFMError
+from afm.fapu import Fapu, measure_fapu
+from afm.model import Part
+from afm.topology import weld
+
+INNER_LIP_CHAIN = (("2.5",), ("2.7", "2.9"), ("2.2", "2.3"), ("2.6", "2.8"), ("2.4",))
+
+
+class MissingFeaturePoints(AFMError):
+    """A muscle or the jaw needs feature points the mesh does not have."""
+
+    def __init__(self, lacking: Mapping[str, list[str]]) -> None:
+        self.lacking = dict(lacking)
+        detail = "; ".join(
+            f"{name} needs {', '.join(points)}" for name, points in self.lacking.items()
+        )
+        super().__init__(f"missing feature points: {detail}")
+
+
+@dataclass
+class Anatomy:
+    """A built anatomical model. Use `solve` to find the skin's equilibrium for a muscle and jaw
+    configuration; the rest is there to look at (pictures, tests, the build report)."""
+
+    skin: Part
+    params: BuilderParams
+    fapu: Fapu
+    layers: NodeLayers
+    springs: Springs
+    tets: Tetrahedra
+    muscles: dict[str, M.LinearMuscle | M.SphincterMuscle]
+    jaw: Jaw | None
+    eyes: list[Eyeball]
+    columns_of_vertices: np.ndarray  # (V,) lattice column of each skin vertex, -1 if unused
+    tied_to_bone: np.ndarray  # (W,)
+    constraints: Constraints
+    diagonal: np.ndarray  # (N,) mass term of the implicit step
+    force_scale: float
+    skipped_muscles: dict[str, list[str]] = field(default_factory=dict)
+    build_seconds: float = 0.0
+    _systems: dict = field(default_factory=dict)
+    _dynamic_sets: dict = field(default_factory=dict)
+    _calibration: dict = field(default_factory=dict)
+    last_stats: SolveStats | None = None
+
+    # -- sizes -----------------------------------------------------------------------------------
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.layers.positions)
+
+    @property
+    def soft_nodes(self) -> np.ndarray:
+        """Every node that can move: the epidermis, dermis and hypodermis of every column."""
+        return np.arange(SKULL * self.layers.n_columns)
+
+    # -- solving ---------------------------------------------------------------------------------
+
+    def solve(
+        self,
+        contractions: Mapping[str, float] | None = None,
+        jaw: JawPose | None = None,
+        *,
+        adaptive: bool = True,
+    ) -> np.ndarray:
+        """The skin's vertices (V, 3) at equilibrium under ``contractions`` and ``jaw``.
+
+        With ``adaptive`` only the dynamic node sets of the active muscles (and of the jaw) are
+        integrated (paper 3.4); the rest of the lattice keeps its rest position.
+        """
+        x = self.solve_nodes(contractions, jaw, adaptive=adaptive)
+        return self.skin_positions(x)
+
+    def solve_nodes(
+        self,
+        contractions: Mapping[str, float] | None = None,
+        jaw: JawPose | None = None,
+        *,
+        adaptive: bool = True,
+    ) -> np.ndarray:
+        """Like `solve`, but all lattice nodes (N, 3)."""
+        contractions = {k: float(v) for k, v in (contractions or {}).items() if v}
+        unknown = sorted(set(contractions) - set(self.muscles))
+        if unknown:
+            raise KeyError(
+                f"no muscle named {', '.join(unknown)} (muscles: {', '.join(self.muscles)})"
+            )
+        jaw = jaw or JawPose()
+        if not jaw.is_rest and self.jaw is None:
+            raise AFMError("this model has no jaw")
+        if adaptive:
+            dynamic = self._adaptive_set(contractions, jaw)
+        else:
+            dynamic = self.soft_nodes
+        return self._equilibrium(contractions, jaw, dynamic)
+
+    def _equilibrium(
+        self, contractions: dict[str, float], jaw: JawPose, dynamic: np.ndarray
+    ) -> np.ndarray:
+        system = self._system(dynamic)
+        x = self.layers.positions.copy()
+        constraints = self.constraints
+        if not jaw.is_rest:
+            x, constraints = self._move_jaw(x, jaw)
+        active = [
+            (self.muscles[name], c * self.calibration(name)) for name, c in contractions.items()
+        ]
+
+        def external(positions: np.ndarray) -> np.ndarray:
+            out = np.zeros_like(positions)
+            for muscle, contraction in active:
+                nodes, forces = muscle.forces(positions, contraction)
+                np.add.at(out, nodes, forces)
+            return out
+
+        # Large moves are taken in increments, each starting from the last (load continuation):
+        # Newton's method converges from near, not from far. An increment that fails is halved
+        # and retried from the last equilibrium; one that succeeds lets the next one grow again.
+        rest = self.layers.positions
+        skull = slice(SKULL * self.layers.n_columns, None)
+        total = SolveStats(dynamic_nodes=len(dynamic))
+        done, step, y = 0.0, 1.0, rest.copy()
+        smallest = 1.0 / self.params.solver.max_increments
+        while done < 1.0:
+            step = min(step, 1.0 - done)
+            fraction = done + step
+            trial = y.copy()
+            trial[skull] = rest[skull] + fraction * (x[skull] - rest[skull])
+            trial, stats = equilibrium(
+                trial,
+                system,
+                self.springs,
+                self.tets,
+                self.params.layers,
+                lambda p, f=fraction: f * external(p),
+                constraints if fraction == 1.0 else self._constraints_at(jaw, fraction),
+                self.params.solver,
+                self.force_scale,
+                self.fapu.MW0,
+            )
+            total.steps += stats.steps
+            total.cg_iterations += stats.cg_iterations
+            total.refactorisations += stats.refactorisations
+            total.residual = stats.residual
+            if stats.converged or step <= smallest:
+                total.increments += 1
+                done, y = fraction, trial
+                total.converged = stats.converged if done >= 1.0 else total.converged
+                if not stats.converged:
+                    total.converged = False
+                    break
+                step *= 2.0
+            else:
+                step *= 0.5
+        total.increments -= 1  # counted from the SolveStats default of 1
+        total.converged = total.converged and done >= 1.0
+        self.last_stats = total
+        return y
+
+    def _constraints_at(self, jaw: JawPose, fraction: float) -> Constraints:
+        if jaw.is_rest:
+            return self.constraints
+        partial = JawPose(jaw.open * fraction, jaw.thrust * fraction, jaw.shift * fraction)
+        return self._move_jaw(self.layers.positions.copy(), partial)[1]
+
+    def _move_jaw(self, x: np.ndarray, pose: JawPose) -> tuple[np.ndarray, Constraints]:
+        """Skull nodes over the jaw move with it; so do their skull constraints."""
+        rotation, translation = self.jaw.transform(pose)
+        w = self.layers.n_columns
+        columns = np.flatnonzero(self.jaw.columns)
+        skull = SKULL * w + columns
+        x[skull] = x[skull] @ rotation.T + translation
+        c = self.constraints
+        on_jaw = self.jaw.columns[c.plane_nodes % w]
+        points = c.plane_points.copy()
+        normals = c.plane_normals.copy()
+        points[on_jaw] = points[on_jaw] @ rotation.T + translation
+        normals[on_jaw] = normals[on_jaw] @ rotation.T
+        moved = Constraints(
+            c.plane_nodes, points, normals, c.sphere_nodes, c.sphere_centres, c.sphere_radii
+        )
+        return x, moved
+
+    # -- adaptive node sets ----------------------------------------------------------------------
+
+    def dynamic_set(self, muscle: str | None = None, jaw: bool = False) -> np.ndarray:
+        """The dynamic node set of one muscle (or of the jaw): its zone of influence plus every
+        node that the elastic wave moves by more than the wave threshold (a fraction of the largest
+        move) when the whole lattice takes one implicit step from rest under that muscle alone
+        (paper 3.4). Computed on first use and kept."""
+        key = "jaw" if jaw else muscle
+        if key not in self._dynamic_sets:
+            if jaw:
+                zone_columns = np.flatnonzero(self.jaw.columns)
+                response = self.linear_response({}, JawPose(open=0.2))
+            else:
+                zone_columns = np.unique(self.layers.column_of(self.muscles[muscle].nodes))
+                response = self.linear_response({muscle: 1.0}, JawPose(), calibrated=False)
+                self._calibrate(muscle, response)
+            moved = np.linalg.norm(response, axis=1)
+            waves = np.flatnonzero(moved > self.params.solver.wave_threshold * moved.max())
+            columns = self._grow(np.union1d(zone_columns, self.layers.column_of(waves)))
+            w = self.layers.n_columns
+            self._dynamic_sets[key] = np.sort(
+                np.concatenate([layer * w + columns for layer in range(SKULL)])
+            )
+        return self._dynamic_sets[key]
+
+    def calibration(self, muscle: str) -> float:
+        """Force scale that makes a contraction of 1 this muscle's full contraction (paper 3.5)."""
+        if muscle not in self._calibration:
+            self.dynamic_set(muscle)
+        return self._calibration[muscle]
+
+    def _calibrate(self, muscle: str, response: np.ndarray) -> None:
+        """Auto-calibration (paper 3.5): the same contraction means the same deformation on any
+        mesh. The paper finds each muscle's range by pulling its fibre with a stiffening spring;
+        here the linearised response to a unit force (already computed for the dynamic set) gives
+        it at once: a contraction of 1 moves the skin by at most ``full_contraction`` of the
+        muscle's length (its fibre, or a sphincter's semi-minor axis). Stiffening springs make the
+        true, nonlinear move somewhat smaller."""
+        target = self.muscles[muscle]
+        if isinstance(target, M.LinearMuscle):
+            wanted = self.params.muscles.full_contraction * target.length
+        else:
+            wanted = self.params.muscles.full_closure * target.semi_minor
+        moved = float(np.linalg.norm(response[: SKULL * self.layers.n_columns], axis=1).max())
+        # A muscle whose zone holds no skin (a mesh too coarse there) moves nothing at any scale.
+        self._calibration[muscle] = wanted / moved if moved > 1e-9 * wanted else 1.0
+
+    def linear_response(
+        self, contractions: Mapping[str, float], jaw: JawPose, *, calibrated: bool = True
+    ) -> np.ndarray:
+        """(N, 3) displacement of one implicit Euler step from rest over the whole lattice.
+
+        With the step as large as it is, this is the linearised equilibrium: cheap (one
+        factorisation of the whole lattice, shared by every muscle, then one back-substitution
+        each), and all that the choice of dynamic sets needs.
+        """
+        if calibrated:
+            contractions = {m: c * self.calibration(m) for m, c in contractions.items()}
+        system = self._system(self.soft_nodes)
+        x = self.layers.positions.copy()
+        if not jaw.is_rest:
+            x, _ = self._move_jaw(x, jaw)
+        forces, _, _ = internal_forces(
+            x, system, self.springs, self.tets, self.params.layers, False
+        )
+        if system._factor is None:
+            _, *rest_blocks = internal_forces(
+                self.layers.positions, system, self.springs, self.tets, self.params.layers, True
+            )
+            system.factor(system.matrix(*rest_blocks))
+        for name, contraction in contractions.items():
+            nodes, muscle_forces = self.muscles[name].forces(x, contraction)
+            np.add.at(forces, nodes, muscle_forces)
+        out = np.zeros_like(x)
+        out[system.dynamic] = system._factor.solve(forces[system.dynamic].reshape(-1)).reshape(
+            -1, 3
+        )
+        out[SKULL * self.layers.n_columns :] = (
+            x[SKULL * self.layers.n_columns :]
+            - self.layers.positions[SKULL * self.layers.n_columns :]
+        )
+        return out
+
+    def _system(self, dynamic: np.ndarray) -> DynamicSystem:
+        key = dynamic.tobytes()
+        system = self._systems.get(key)
+        if system is None:
+            system = DynamicSystem(
+                dynamic, self.n_nodes, self.springs.pairs, self.tets.nodes, self.diagonal
+            )
+            self._systems[key] = system
+        return system
+
+    def _adaptive_set(self, contractions: Mapping[str, float], jaw: JawPose) -> np.ndarray:
+        sets = [self.dynamic_set(name) for name in contractions]
+        if not jaw.is_rest:
+            sets.append(self.dynamic_set(jaw=True))
+        if not sets:
+            return np.zeros(0, np.int64)
+        return np.unique(np.concatenate(sets))
+
+    def _grow(self, columns: np.ndarray) -> np.ndarray:
+        """The columns plus one ring of neighbours on the skin."""
+        triangles = self.layers.triangles
+        touched = np.isin(triangles, columns).any(axis=1)
+        return np.union1d(columns, triangles[touched].ravel())
+
+    # -- results ---------------------------------------------------------------------------------
+
+    def skin_positions(self, nodes: np.ndarray) -> np.ndarray:
+        """(V, 3) skin vertices from lattice node positions (epidermis = layer 0)."""
+        out = self.skin.vertices.astype(np.float64).copy()
+        used = self.columns_of_vertices >= 0
+        out[used] = nodes[self.columns_of_vertices[used]]
+        return out
+
+    def inside_skull(
+        self, nodes: np.ndarray, tolerance: float = 0.0, jaw: JawPose | None = None
+    ) -> np.ndarray:
+        """Soft nodes that are inside the skull (past their column's bone, the jaw in ``jaw``'s
+        position), beyond ``tolerance``."""
+        c = self.constraints
+        if jaw is not None and not jaw.is_rest:
+            c = self._move_jaw(self.layers.positions.copy(), jaw)[1]
+        gap = np.einsum("ij,ij->i", nodes[c.plane_nodes] - c.plane_points, c.plane_normals)
+        return c.plane_nodes[gap < -tolerance]
+
+    def inside_eyes(self, nodes: np.ndarray, tolerance: float = 0.0) -> np.ndarray:
+        found = []
+        for eye in self.eyes:
+            soft = self.soft_nodes
+            distance = np.linalg.norm(nodes[soft] - eye.centre, axis=1)
+            found.append(soft[distance < eye.radius - tolerance])
+        return np.concatenate(found) if found else np.zeros(0, np.int64)
+
+
+def lip_sides(
+    vertices: np.ndarray, triangles: np.ndarray, points: Mapping[str, np.ndarray], mw0: float
+) -> np.ndarray:
+    """(V,) 1 for vertices on the mouth slit's upper lip, 2 on its lower lip, 0 elsewhere.
+
+    When the lips meet in a row of coincident vertices (a closed mouth), welding them would sew the
+    upper lip to the lower one; the side of a slit vertex is where its triangles lie.
+    """
+    chain = []
+    for names in INNER_LIP_CHAIN:
+        present = [points[n] for n in names if n in points]
+        if present:
+            chain.append(np.mean(present, axis=0))
+    sides = np.zeros(len(vertices), np.int64)
+    if len(chain) < 3:
+        return sides
+    chain = np.array(chain)
+    tolerance = 0.04 * mw0
+    near = np.zeros(len(vertices), bool)
+    height = np.zeros(len(vertices))  # of the slit line under each vertex
+    for a, b in zip(chain[:-1], chain[1:], strict=True):
+        ab = b - a
+        t = np.clip((vertices - a) @ ab / (ab @ ab), 0.0, 1.0)
+        foot = a + t[:, None] * ab
+        close = np.linalg.norm(vertices - foot, axis=1) < tolerance
+        height[close] = foot[close, 1]
+        near |= close
+    # The corners themselves join the lips: those may weld.
+    for corner in chain[[0, -1]]:
+        near &= np.linalg.norm(vertices - corner, axis=1) > tolerance
+    centroids = vertices[triangles].mean(axis=1)[:, 1]
+    above = np.zeros(len(vertices))
+    count = np.zeros(len(vertices))
+    for k in range(3):
+        np.add.at(above, triangles[:, k], centroids)
+        np.add.at(count, triangles[:, k], 1.0)
+    mean = above / np.maximum(count, 1)
+    sides[near & (mean >= height)] = 1
+    sides[near & (mean < height)] = 2
+    return sides
+
+
+def build_anatomy(
+    skin: Part,
+    points: Mapping[str, np.ndarray],
+    params: BuilderParams | None = None,
+    *,
+    fapu: Fapu | None = None,
+    eyes: list[Part] | None = None,
+    allow_missing: bool = False,
+) -> Anatomy:
+    """Build the anatomical model of ``skin`` from its feature points (name -> position).
+
+    Raises `MissingFeaturePoints` naming the points and the muscles (or the jaw) that need them,
+    unless ``allow_missing``: then those muscles are left out (``anatomy.skipped_muscles``).
+    """
+    start = time.perf_counter()
+    params = params or BuilderParams()
+    points = {name: np.asarray(p, dtype=np.float64) for name, p in points.items()}
+    lacking = M.missing_points(points)
+    from afm.builder.skull import jaw_missing_points
+
+    jaw_lacking = jaw_missing_points(points)
+    if jaw_lacking:
+        lacking["jaw"] = jaw_lacking
+    if lacking and not allow_missing:
+        raise MissingFeaturePoints(lacking)
+    fapu = fapu or measure_fapu(points)
+
+    # The lattice is built on the welded skin, with the mouth slit kept apart.
+    welded = weld(
+        skin.vertices,
+        skin.triangles,
+        sides=lip_sides(skin.vertices, skin.triangles, points, fapu.MW0),
+    )
+    triangles = welded.triangles
+    triangles = triangles[
+        (triangles[:, 0] != triangles[:, 1])
+        & (triangles[:, 1] != triangles[:, 2])
+        & (triangles[:, 0] != triangles[:, 2])
+    ]
+    used = np.unique(triangles)
+    compact = np.full(len(welded.vertices), -1, dtype=np.int64)
+    compact[used] = np.arange(len(used))
+    layers = place_nodes(
+        welded.vertices[used].astype(np.float64), compact[triangles], fapu.ES0, params.layers
+    )
+    columns_of_vertices = compact[welded.representative]
+
+    muscles = _place_muscles(layers, points, params, lacking)
+    jaw = None
+    if "jaw" not in lacking:
+        jaw = build_jaw(
+            points,
+            layers.surface,
+            layers.normals,
+            layers.directions,
+            float(np.median(layers.depth)),
+            params.jaw.joint_from_ear,
+            params.jaw.glide,
+        )
+        # The mouth's own walls (cavity columns) below the bite belong to the jaw as well.
+        inside = below_the_bite(points, jaw.joints, layers.surface, 0.02 * fapu.MW0)
+        jaw.columns |= layers.cavity & inside
+
+    # Lips and cheeks are not tied to bone (paper 3.3), nor are eyelids (an eyeball lies under
+    # them), cavity walls or thin tissue. Over the jaw, though, the chin and lower cheeks stay on the bone, or
+    # the jaw could not carry them; only the lips themselves float there.
+    zone = {name: np.unique(layers.column_of(m.nodes)) for name, m in muscles.items()}
+    free = layers.cavity.copy()
+    for name in M.LIP_AND_CHEEK_MUSCLES & set(zone):
+        free[zone[name]] = True
+    if jaw is not None:
+        free &= ~jaw.columns
+    for name in (M.EYELID_MUSCLES | {"orbicularis_oris"}) & set(zone):
+        free[zone[name]] = True
+    # Thin tissue (lips, lids, the nose's wings, the ears) has no bone within it.
+    free |= layers.thin
+    tied = ~free
+    bone = np.zeros(layers.n_columns, dtype=np.int64)
+    if jaw is not None:
+        bone[jaw.columns] = 1
+    springs = connect(layers, tied, bone, params.layers)
+    tets = tetrahedra(layers, tied, params.layers)
+
+    eyeballs = []
+    for eye in eyes or []:
+        centre, radius = fit_sphere(eye.vertices)
+        eyeballs.append(Eyeball(centre, radius))
+    constraints = _constraints(layers, tied, eyeballs)
+
+    masses = node_masses(layers)
+    force_scale = float(np.median(springs.stiffness))
+    # The implicit step in units of the lattice's own period, so that its mass term is a small,
+    # scale-free regularisation of the stiffness.
+    period = np.sqrt(np.median(masses) / max(force_scale / float(np.median(springs.rest)), 1e-300))
+    h = params.solver.time_step * 30.0 * period
+    diagonal = masses / h**2 + params.solver.damping * masses / h
+
+    anatomy = Anatomy(
+        skin=skin,
+        params=params,
+        fapu=fapu,
+        layers=layers,
+        springs=springs,
+        tets=tets,
+        muscles=muscles,
+        jaw=jaw,
+        eyes=eyeballs,
+        columns_of_vertices=columns_of_vertices,
+        tied_to_bone=tied,
+        constraints=constraints,
+        diagonal=diagonal,
+        force_scale=force_scale,
+        skipped_muscles={k: v for k, v in lacking.items()},
+    )
+    anatomy.build_seconds = time.perf_counter() - start
+    return anatomy
+
+
+def _place_muscles(layers: NodeLayers, points, params: BuilderParams, lacking) -> dict:
+    w = layers.n_columns
+    x = layers.positions
+    # Muscles act on the face's outer skin, not on the walls of the mouth and nose cavities.
+    outer = np.flatnonzero(~layers.cavity)
+    dermis = DERMIS * w + outer
+    skull = SKULL * w + outer
+    # Force per unit area of skin at contraction 1, relative to the epidermis modulus.
+    strength = params.muscles.strength * params.layers.epidermis_stiffness
+    muscles: dict = {}
+
+    def nearest(candidates: np.ndarray, point: np.ndarray) -> int:
+        return int(candidates[np.argmin(np.linalg.norm(x[candidates] - point, axis=1))])
+
+    for spec in M.LINEAR_MUSCLES:
+        if spec.name in lacking:
+            continue
+        attachment = nearest(skull, spec.attachment(points))
+        insertion = nearest(dermis, spec.insertion(points))
+        width = params.muscles.width[spec.kind]
+        # The zone is found among the dermal nodes, the layer of the insertion (the muscle layer
+        # of a face mask leans towards its centre, and a narrow muscle would miss it there).
+        zone, weights = M.linear_zone(
+            x,
+            dermis,
+            x[attachment],
+            x[insertion],
+            width,
+            params.muscles.falloff_beyond_insertion,
+        )
+        nodes, weights = _both_layers(
+            layers, HYPODERMIS * w + layers.column_of(zone), weights * strength
+        )
+        muscles[spec.name] = M.LinearMuscle(
+            spec.name,
+            attachment,
+            insertion,
+            x[attachment].copy(),
+            x[insertion].copy(),
+            width * float(np.linalg.norm(x[insertion] - x[attachment])),
+            nodes,
+            weights,
+        )
+    for spec in M.SPHINCTERS:
+        if spec.name in lacking:
+            continue
+        # The ellipse of equation 1 is a projection on the x-y plane: it is measured from the
+        # feature points and tested on the skin surface (the epidermis), since the inner layers of
+        # a face mask lean towards its centre and would slide out of a small ellipse such as the
+        # mouth's. The forces go to the hypodermis and dermis under the chosen skin, as for the
+        # linear muscles.
+        epicentre = spec.epicentre(points)
+        semi_minor = abs(float(points[spec.semi_minor][1] - epicentre[1]))
+        semi_major = abs(float(points[spec.semi_major][0] - epicentre[0]))
+        skin_zone, weights = M.sphincter_zone(
+            x, outer, epicentre, semi_major, semi_minor, params.muscles.sphincter_depth
+        )
+        nodes, weights = _both_layers(layers, HYPODERMIS * w + skin_zone, weights * strength)
+        muscles[spec.name] = M.SphincterMuscle(
+            spec.name, epicentre, semi_major, semi_minor, nodes, weights
+        )
+    return muscles
+
+
+def _both_layers(
+    layers: NodeLayers, hypodermal: np.ndarray, weights: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """A muscle pulls its zone's hypodermal nodes and the dermal nodes above them, half each, in
+    proportion to the skin area each column stands for."""
+    columns = layers.column_of(hypodermal)
+    share = 0.5 * weights * layers.areas[columns]
+    dermal = DERMIS * layers.n_columns + columns
+    return np.concatenate([hypodermal, dermal]), np.concatenate([share, share])
+
+
+def _constraints(layers: NodeLayers, tied: np.ndarray, eyes: list[Eyeball]) -> Constraints:
+    w = layers.n_columns
+    columns = np.flatnonzero(tied)
+    skull_points = layers.positions[SKULL * w + columns]
+    outward = -layers.directions[columns]
+    nodes = np.concatenate([layer * w + columns for layer in range(SKULL)])
+    constraints = Constraints(
+        plane_nodes=nodes,
+        plane_points=np.tile(skull_points, (SKULL, 1)),
+        plane_normals=np.tile(outward, (SKULL, 1)),
+    )
+    for eye in eyes:
+        near = np.flatnonzero(
+            np.linalg.norm(layers.surface - eye.centre, axis=1) < 2.0 * eye.radius
+        )
+        nodes = np.concatenate([layer * w + near for layer in range(SKULL)])
+        # A fitted sphere can graze the lids at rest (a cornea bulges): shrink it to clear them,
+        # so that the rest state is an equilibrium.
+        clearance = (
+            np.linalg.norm(layers.positions[nodes] - eye.centre, axis=1).min()
+            if len(nodes)
+            else eye.radius
+        )
+        eye.radius = min(eye.radius, 0.999 * float(clearance))
+        constraints.sphere_nodes.append(nodes)
+        constraints.sphere_centres.append(eye.centre)
+        constraints.sphere_radii.append(eye.radius)
+    return constraints

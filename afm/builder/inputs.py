@@ -1,0 +1,166 @@
+"""What the builder starts from: a mesh file, its feature points, extra part files, checked.
+
+The skin is the connected surface that holds FDP 2.1 (paper 3.1). Other pieces (eyes, teeth, a
+tongue, in the same file or given with ``--part``) become parts of their own, with a role from
+the feature points they hold (3.5 -> left eye, 9.11 -> lower teeth, 6.x -> tongue) or from their
+name. A skin part that holds several connected pieces is split, so that an eyeball modelled in
+the same object as the face still turns as an eyeball.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from afm.errors import FDPError, MeshError
+from afm.fapu import Fapu, measure_fapu
+from afm.fdp import read_fdp, resolve_fdps
+from afm.mesh import ImportedMesh, read_mesh
+from afm.model import ROLES, Part
+from afm.topology import components
+
+# Feature points that say what a part is.
+_ROLE_POINTS = (
+    ("3.5", "eye_l"),
+    ("3.6", "eye_r"),
+    ("9.11", "teeth_lower"),
+    ("9.10", "teeth_upper"),
+    ("9.9", "teeth_upper"),
+    ("6.1", "tongue"),
+    ("6.2", "tongue"),
+)
+
+
+@dataclass
+class BuildInputs:
+    """Parts (the skin first), feature points on them, positions, FAPU and the source's hash."""
+
+    parts: dict[str, Part]
+    fdps: dict[str, tuple[str, int]]
+    fapu: Fapu
+    source: str
+    sha256: str
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def skin(self) -> Part:
+        return next(p for p in self.parts.values() if p.role == "skin")
+
+    @property
+    def points(self) -> dict[str, np.ndarray]:
+        return {n: self.parts[p].vertices[i].astype(np.float64) for n, (p, i) in self.fdps.items()}
+
+    def eyes(self) -> list[Part]:
+        return [p for p in self.parts.values() if p.role in ("eye_l", "eye_r")]
+
+    def anatomy(self, params=None, allow_missing: bool = False):
+        from afm.builder.anatomy import build_anatomy
+
+        return build_anatomy(
+            self.skin,
+            self.points,
+            params,
+            fapu=self.fapu,
+            eyes=self.eyes(),
+            allow_missing=allow_missing,
+        )
+
+
+def load_inputs(
+    mesh_path: str | os.PathLike,
+    fdp_path: str | os.PathLike,
+    extra_parts: tuple[str | os.PathLike, ...] = (),
+    fapu: Fapu | None = None,
+) -> BuildInputs:
+    """Read the mesh, any extra part files and the FDP file; find the skin; assign roles."""
+    mesh = read_mesh(mesh_path)
+    parts = dict(mesh.parts)
+    file_index = list(mesh.file_index)
+    for extra in extra_parts:
+        more = read_mesh(extra)
+        for name, part in more.parts.items():
+            unique = name
+            while unique in parts:
+                unique += "_"
+            parts[unique] = part.copy(name=unique)
+    fdp_file = read_fdp(fdp_path)
+    resolved = resolve_fdps(fdp_file, parts, file_index)
+    if "2.1" not in resolved.fdps:
+        raise FDPError("feature point 2.1 (the chin) is needed: it marks the skin", str(fdp_path))
+    parts, fdps, notes = _split_skin(parts, resolved.fdps)
+    _assign_roles(parts, fdps)
+    if fapu is None:
+        if fdp_file.fapu:
+            fapu = Fapu.from_dict(fdp_file.fapu)
+            notes.append("FAPU taken from the FDP file")
+        else:
+            positions = {n: parts[p].vertices[i].astype(np.float64) for n, (p, i) in fdps.items()}
+            fapu = measure_fapu(positions)
+    return BuildInputs(
+        parts, fdps, fapu, str(mesh_path), _hash(mesh, extra_parts), notes + mesh.notes
+    )
+
+
+def _hash(mesh: ImportedMesh, extra_parts) -> str:
+    import hashlib
+
+    digest = hashlib.sha256(mesh.sha256.encode())
+    for extra in extra_parts:
+        digest.update(open(extra, "rb").read())  # noqa: SIM115 (read once, closed by gc)
+    return digest.hexdigest()
+
+
+def _split_skin(parts: dict[str, Part], fdps: dict[str, tuple[str, int]]):
+    """The skin is the connected piece that holds 2.1; other pieces of its part become parts."""
+    skin_name, chin = fdps["2.1"]
+    part = parts[skin_name]
+    welded = part.welded
+    labels = components(len(welded.vertices), welded.triangles)[welded.representative]
+    pieces = np.unique(labels[np.unique(part.triangles)])
+    notes = []
+    if len(pieces) == 1:
+        parts[skin_name] = part.copy(role="skin")
+        return parts, fdps, notes
+    out = {}
+    remap: dict[int, tuple[str, int]] = {}
+    order = [labels[chin]] + [p for p in pieces if p != labels[chin]]
+    for k, piece in enumerate(order):
+        keep = np.flatnonzero(labels == piece)
+        local = np.full(len(part), -1, dtype=np.int64)
+        local[keep] = np.arange(len(keep))
+        triangles = part.triangles[(labels[part.triangles] == piece).all(axis=1)]
+        name = skin_name if k == 0 else f"{skin_name}.{k}"
+        out[name] = Part(
+            name,
+            part.vertices[keep],
+            local[triangles],
+            role="skin" if k == 0 else "other",
+            uvs=None if part.uvs is None else part.uvs[keep],
+            colors=None if part.colors is None else part.colors[keep],
+        )
+        for old, new in zip(keep.tolist(), range(len(keep)), strict=True):
+            remap[old] = (name, new)
+    notes.append(f"part {skin_name!r} holds {len(pieces)} pieces: the one with 2.1 is the skin")
+    for name, other in parts.items():
+        if name != skin_name:
+            out[name] = other
+    fdps = {n: (remap[i] if p == skin_name else (p, i)) for n, (p, i) in fdps.items()}
+    return out, fdps, notes
+
+
+def _assign_roles(parts: dict[str, Part], fdps: dict[str, tuple[str, int]]) -> None:
+    taken = {p.role for p in parts.values()}
+    for point, role in _ROLE_POINTS:
+        if point in fdps and role not in taken:
+            name = fdps[point][0]
+            if parts[name].role in ("other", ""):
+                parts[name].role = role
+                taken.add(role)
+    for name, part in parts.items():
+        if part.role == "other" and name in ROLES and name not in taken:
+            part.role = name
+            taken.add(name)
+    if sum(p.role == "skin" for p in parts.values()) != 1:
+        raise MeshError("exactly one part must be the skin (the one holding 2.1)")

@@ -1,0 +1,246 @@
+"""The muscle map of the paper (its Tables 1 and 2): 22 linear muscles after Waters, 3 sphincters.
+
+Key points come from the feature points by the tables below, then each is mapped to the nearest
+node of its layer (paper 3.2): attachments of linear muscles to the skull layer, insertions to
+the dermal layer, sphincter key points to the hypodermal layer (the epicentre stays a point).
+
+A contraction produces forces on the nodes in the muscle's zone of influence, not displacements:
+a linear muscle pulls each node towards its attachment, weighted by Waters' angular and radial
+cosine fall-offs; a sphincter pulls towards its epicentre inside its ellipse (equation 1). The
+skin moves because the solver finds the new equilibrium.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+Points = Mapping[str, np.ndarray]
+
+
+def _at(name: str) -> Callable[[Points], np.ndarray]:
+    return lambda p: p[name]
+
+
+def _towards(base: str, other: str, fraction: float) -> Callable[[Points], np.ndarray]:
+    """``base + fraction * (other - base)``: the tables' additions of position vectors."""
+    return lambda p: p[base] + fraction * (p[other] - p[base])
+
+
+def _beyond(base: str, away_from: str) -> Callable[[Points], np.ndarray]:
+    """``base + (base - away_from)``: the point mirrored through ``base``."""
+    return lambda p: p[base] + (p[base] - p[away_from])
+
+
+def _mentalis(
+    depressor_attachment: Callable[[Points], np.ndarray],
+) -> Callable[[Points], np.ndarray]:
+    """Table 1's mentalis attachment: ``2.1 + (2.1 - m)`` with m the *other* side's depressor
+    anguli attachment, which lands on this side, below the chin."""
+    return lambda p: p["2.1"] + (p["2.1"] - depressor_attachment(p))
+
+
+@dataclass(frozen=True)
+class LinearMuscleSpec:
+    name: str
+    kind: str  # key in MuscleParams.width
+    attachment: Callable[[Points], np.ndarray]
+    insertion: Callable[[Points], np.ndarray]
+    needs: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class SphincterSpec:
+    name: str
+    semi_minor: str  # the point the semi-minor (vertical) axis reaches
+    semi_major: str  # the point the semi-major (horizontal) axis reaches
+    epicentre: Callable[[Points], np.ndarray]
+    needs: tuple[str, ...]
+
+
+_depressor_l = _beyond("8.3", "9.1")
+_depressor_r = _beyond("8.4", "9.2")
+
+# Table 1 of the paper, left (+x, the face's own left) and right. Fixes of the table's typos:
+# - right frontalis (inner): the paper writes 11.1 + 1/6 (11.3 - 11.1) for both sides; 11.3 is the
+#   left hairline point, so the right muscle uses 11.2;
+# - right risorius: the paper attaches it at 5.4 (the right cheek bone, the zygomaticus major's
+#   attachment); the risorius runs from the cheek centre, so the right one attaches at 5.2 as
+#   the left one does at 5.1.
+LINEAR_MUSCLES: tuple[LinearMuscleSpec, ...] = (
+    LinearMuscleSpec("frontalis_inner_l", "frontalis_inner", _towards("11.1", "11.3", 1 / 6), _at("4.1"), ("11.1", "11.3", "4.1")),
+    LinearMuscleSpec("frontalis_inner_r", "frontalis_inner", _towards("11.1", "11.2", 1 / 6), _at("4.2"), ("11.1", "11.2", "4.2")),
+    LinearMuscleSpec("frontalis_major_l", "frontalis_major", _towards("11.1", "11.3", 1 / 3), _at("4.3"), ("11.1", "11.3", "4.3")),
+    LinearMuscleSpec("frontalis_major_r", "frontalis_major", _towards("11.1", "11.2", 1 / 3), _at("4.4"), ("11.1", "11.2", "4.4")),
+    LinearMuscleSpec("frontalis_outer_l", "frontalis_outer", _towards("11.1", "11.3", 2 / 3), _at("4.5"), ("11.1", "11.3", "4.5")),
+    LinearMuscleSpec("frontalis_outer_r", "frontalis_outer", _towards("11.1", "11.2", 2 / 3), _at("4.6"), ("11.1", "11.2", "4.6")),
+    LinearMuscleSpec("corrugator_l", "corrugator", _at("4.3"), _beyond("4.3", "4.1"), ("4.3", "4.1")),
+    LinearMuscleSpec("corrugator_r", "corrugator", _at("4.4"), _beyond("4.4", "4.2"), ("4.4", "4.2")),
+    LinearMuscleSpec("nasalis_l", "nasalis", _at("9.7"), _at("9.1"), ("9.7", "9.1")),
+    LinearMuscleSpec("nasalis_r", "nasalis", _at("9.6"), _at("9.2"), ("9.6", "9.2")),
+    LinearMuscleSpec("upper_lip_l", "upper_lip", _towards("9.5", "9.15", 0.5), _at("8.10"), ("9.5", "9.15", "8.10")),
+    LinearMuscleSpec("upper_lip_r", "upper_lip", _towards("9.4", "9.15", 0.5), _at("8.9"), ("9.4", "9.15", "8.9")),
+    LinearMuscleSpec("zygomaticus_minor_l", "zygomaticus_minor", _at("3.9"), _towards("8.5", "2.6", 0.5), ("3.9", "8.5", "2.6")),
+    LinearMuscleSpec("zygomaticus_minor_r", "zygomaticus_minor", _at("3.10"), _towards("8.6", "2.7", 0.5), ("3.10", "8.6", "2.7")),
+    LinearMuscleSpec("zygomaticus_major_l", "zygomaticus_major", _at("5.3"), _at("8.3"), ("5.3", "8.3")),
+    LinearMuscleSpec("zygomaticus_major_r", "zygomaticus_major", _at("5.4"), _at("8.4"), ("5.4", "8.4")),
+    LinearMuscleSpec("risorius_l", "risorius", _at("5.1"), _at("8.3"), ("5.1", "8.3")),
+    LinearMuscleSpec("risorius_r", "risorius", _at("5.2"), _at("8.4"), ("5.2", "8.4")),
+    LinearMuscleSpec("depressor_anguli_l", "depressor_anguli", _depressor_l, _at("8.3"), ("8.3", "9.1")),
+    LinearMuscleSpec("depressor_anguli_r", "depressor_anguli", _depressor_r, _at("8.4"), ("8.4", "9.2")),
+    LinearMuscleSpec("mentalis_l", "mentalis", _mentalis(_depressor_r), _at("2.8"), ("2.1", "8.4", "9.2", "2.8")),
+    LinearMuscleSpec("mentalis_r", "mentalis", _mentalis(_depressor_l), _at("2.9"), ("2.1", "8.3", "9.1", "2.9")),
+)  # fmt: skip
+
+# Table 2. Fix: the paper puts the orbicularis oris epicentre at (8.2 + 8.3) / 2, between the lower
+# lip and the left corner; a sphincter round the mouth is centred on the mouth, so the epicentre
+# is the mean of 8.1, 8.2 (upper and lower lip middles) and 8.3, 8.4 (the corners).
+SPHINCTERS: tuple[SphincterSpec, ...] = (
+    SphincterSpec("orbicularis_oculi_l", "3.9", "3.7", _at("3.5"), ("3.9", "3.7", "3.5")),
+    SphincterSpec("orbicularis_oculi_r", "3.10", "3.12", _at("3.6"), ("3.10", "3.12", "3.6")),
+    SphincterSpec(
+        "orbicularis_oris",
+        "8.2",
+        "8.3",
+        lambda p: (p["8.1"] + p["8.2"] + p["8.3"] + p["8.4"]) / 4.0,
+        ("8.1", "8.2", "8.3", "8.4"),
+    ),
+)
+
+MUSCLE_NAMES: tuple[str, ...] = tuple(m.name for m in LINEAR_MUSCLES) + tuple(
+    s.name for s in SPHINCTERS
+)
+
+# Muscles whose zones are lips and cheeks: skin there is not tied to bone (paper 3.3).
+LIP_AND_CHEEK_MUSCLES = frozenset(
+    {
+        "upper_lip_l",
+        "upper_lip_r",
+        "zygomaticus_minor_l",
+        "zygomaticus_minor_r",
+        "zygomaticus_major_l",
+        "zygomaticus_major_r",
+        "risorius_l",
+        "risorius_r",
+        "depressor_anguli_l",
+        "depressor_anguli_r",
+        "orbicularis_oris",
+    }
+)
+# Eyelids have an eyeball beneath them, not bone.
+EYELID_MUSCLES = frozenset({"orbicularis_oculi_l", "orbicularis_oculi_r"})
+
+
+def missing_points(points: Points) -> dict[str, list[str]]:
+    """Muscle name -> the feature points it needs that are not given."""
+    out = {}
+    for spec in (*LINEAR_MUSCLES, *SPHINCTERS):
+        lacking = [p for p in spec.needs if p not in points]
+        if lacking:
+            out[spec.name] = lacking
+    return out
+
+
+@dataclass
+class LinearMuscle:
+    """A Waters linear muscle placed on the lattice.
+
+    ``attachment`` is a skull-layer node, ``insertion`` a dermal node; ``nodes`` are the nodes it
+    pulls (dermal and hypodermal layers) with their fall-off ``weights`` (area-weighted).
+    """
+
+    name: str
+    attachment: int
+    insertion: int
+    attachment_position: np.ndarray
+    insertion_position: np.ndarray
+    width: float  # half-width of the zone at the insertion (model units)
+    nodes: np.ndarray
+    weights: np.ndarray
+
+    @property
+    def length(self) -> float:
+        return float(np.linalg.norm(self.insertion_position - self.attachment_position))
+
+    def forces(self, positions: np.ndarray, contraction: float) -> tuple[np.ndarray, np.ndarray]:
+        """(nodes, (n, 3) forces): each zone node pulled towards the attachment."""
+        towards = self.attachment_position - positions[self.nodes]
+        length = np.linalg.norm(towards, axis=1, keepdims=True)
+        return self.nodes, contraction * self.weights[:, None] * towards / np.maximum(length, 1e-12)
+
+
+@dataclass
+class SphincterMuscle:
+    """An elliptic sphincter (equation 1) pulling towards its epicentre in the x-y plane."""
+
+    name: str
+    epicentre: np.ndarray
+    semi_major: float
+    semi_minor: float
+    nodes: np.ndarray
+    weights: np.ndarray
+
+    def forces(self, positions: np.ndarray, contraction: float) -> tuple[np.ndarray, np.ndarray]:
+        towards = self.epicentre - positions[self.nodes]
+        towards[:, 2] = 0.0
+        length = np.linalg.norm(towards, axis=1, keepdims=True)
+        return self.nodes, contraction * self.weights[:, None] * towards / np.maximum(length, 1e-12)
+
+
+def linear_zone(
+    positions: np.ndarray,
+    candidates: np.ndarray,
+    attachment: np.ndarray,
+    insertion: np.ndarray,
+    width_coefficient: float,
+    beyond: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Waters' zone of a linear muscle: (nodes, fall-off weights in 0..1).
+
+    Angular sector about the fibre from the attachment with half-angle atan(width coefficient)
+    (so the zone is as wide as the coefficient times the fibre length at the insertion), angular
+    fall-off cos(pi/2 mu/Omega), radial fall-off cos(pi/2 (1 - D/Rs)) up to the insertion and
+    cos(pi/2 (D - Rs)/(Rf - Rs)) beyond it.
+    """
+    fibre = insertion - attachment
+    rs = float(np.linalg.norm(fibre))
+    rf = rs * (1.0 + beyond)
+    offset = positions[candidates] - attachment
+    distance = np.linalg.norm(offset, axis=1)
+    cos_mu = offset @ fibre / np.maximum(distance * rs, 1e-12)
+    mu = np.arccos(np.clip(cos_mu, -1.0, 1.0))
+    omega = np.arctan(width_coefficient)
+    inside = (mu < omega) & (distance < rf) & (distance > 0)
+    angular = np.cos(0.5 * np.pi * mu / omega)
+    radial = np.where(
+        distance <= rs,
+        np.cos(0.5 * np.pi * (1.0 - distance / rs)),
+        np.cos(0.5 * np.pi * (distance - rs) / (rf - rs)),
+    )
+    weights = angular * radial
+    keep = inside & (weights > 1e-3)
+    return candidates[keep], weights[keep]
+
+
+def sphincter_zone(
+    positions: np.ndarray,
+    candidates: np.ndarray,
+    epicentre: np.ndarray,
+    semi_major: float,
+    semi_minor: float,
+    depth: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Equation 1's elliptic zone in x-y, restricted to skin in front of the epicentre.
+
+    The paper looks at x and y only (the gaze is +z); without a limit in z the ellipse would also
+    take in the back of the head, so nodes more than ``depth`` x semi-major behind the epicentre
+    are left out. Weight sin(pi rho): zero at the centre (the orifice) and at the rim.
+    """
+    offset = positions[candidates] - epicentre
+    rho = np.sqrt((offset[:, 0] / semi_major) ** 2 + (offset[:, 1] / semi_minor) ** 2)
+    inside = (rho <= 1.0) & (offset[:, 2] > -depth * semi_major)
+    weights = np.sin(np.pi * np.clip(rho, 0.0, 1.0))
+    keep = inside & (weights > 1e-3)
+    return candidates[keep], weights[keep]

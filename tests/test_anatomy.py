@@ -1,0 +1,194 @@
+"""The anatomical model (paper section 3) on CANDIDE-3 and on the project's own head."""
+
+import numpy as np
+import pytest
+from anatomies import candide_anatomy, candide_inputs, displacement, head_anatomy, head_inputs
+
+import afm
+from afm.builder import JawPose, MissingFeaturePoints, build_anatomy
+from afm.builder.solver import spring_forces, volume_terms
+from afm.builder.tissue import SKULL
+
+FACES = {"candide3": candide_anatomy, "head": head_anatomy}
+
+
+@pytest.fixture(params=sorted(FACES))
+def face(request):
+    return FACES[request.param]()
+
+
+def test_lattice_at_rest_is_in_equilibrium(face):
+    anatomy, _ = face
+    x = anatomy.layers.positions
+    springs, tets = anatomy.springs, anatomy.tets
+    forces, _ = spring_forces(
+        x, springs.pairs, springs.rest, springs.stiffness, anatomy.params.layers, False
+    )
+    volume, energy, _ = volume_terms(x, tets.nodes, tets.rest, tets.modulus, False)
+    assert np.abs(forces).max() < 1e-9 * anatomy.force_scale
+    assert np.abs(volume).max() < 1e-9 * anatomy.force_scale and energy < 1e-12
+    assert len(anatomy.inside_skull(x)) == 0 and len(anatomy.inside_eyes(x)) == 0
+    assert len(anatomy.muscles) == 25
+
+
+def test_zygomaticus_major_pulls_the_left_corner_up_to_the_cheek_bone(face):
+    anatomy, vertex_of = face
+    mw = anatomy.fapu.MW0
+    moved = anatomy.solve({"zygomaticus_major_l": 0.6})
+    stats = anatomy.last_stats
+    assert (
+        stats.converged
+        and stats.residual < anatomy.params.solver.force_tolerance * anatomy.force_scale
+    )
+    d = displacement(anatomy, moved)
+    corner = d[vertex_of["8.3"]]
+    assert corner[1] > 0.02 * mw  # up
+    towards = anatomy.skin.vertices[vertex_of["5.3"]] - anatomy.skin.vertices[vertex_of["8.3"]]
+    assert corner @ towards / (np.linalg.norm(corner) * np.linalg.norm(towards)) > 0.7
+    # The right half stays still. The lips are one ring of free tissue, so the right corner
+    # follows a little; the rest of the right half, away from the lips, does not move.
+    mouth = 0.5 * (
+        anatomy.skin.vertices[vertex_of["8.3"]] + anatomy.skin.vertices[vertex_of["8.4"]]
+    )
+    right = (anatomy.skin.vertices[:, 0] < -0.25 * mw) & (
+        np.linalg.norm(anatomy.skin.vertices - mouth, axis=1) > mw
+    )
+    assert np.linalg.norm(d[right], axis=1).max() < 0.02 * mw
+    assert np.linalg.norm(d[vertex_of["8.4"]]) < 0.25 * np.linalg.norm(corner)
+
+
+def test_opening_the_jaw_moves_the_chin_down_and_not_the_forehead(face):
+    anatomy, vertex_of = face
+    mw = anatomy.fapu.MW0
+    moved = anatomy.solve(jaw=JawPose(open=0.15))
+    assert anatomy.last_stats.converged
+    d = displacement(anatomy, moved)
+    assert d[vertex_of["2.1"], 1] < -0.03 * mw
+    forehead = [vertex_of[p] for p in ("11.1", "4.1", "4.2", "4.3", "4.4") if p in vertex_of]
+    assert np.linalg.norm(d[forehead], axis=1).max() < 0.005 * mw
+    # The lips part: the lower lip goes down with the jaw, the upper one stays.
+    assert d[vertex_of["2.3"], 1] - d[vertex_of["2.2"], 1] < -0.03 * mw
+
+
+def test_no_skin_node_ends_inside_the_skull_or_an_eyeball():
+    anatomy, _ = head_anatomy()
+    assert anatomy.eyes, "the head has eyeballs"
+    tolerance = 1e-3 * anatomy.fapu.MW0
+    for contractions, jaw in (
+        ({"orbicularis_oculi_l": 1.0}, None),
+        ({"corrugator_l": 0.8, "frontalis_major_l": 0.8}, None),
+        ({"zygomaticus_major_l": 0.6, "risorius_l": 0.6}, JawPose(open=0.1)),
+    ):
+        x = anatomy.solve_nodes(contractions, jaw)
+        assert len(anatomy.inside_skull(x, tolerance, jaw)) == 0
+        assert len(anatomy.inside_eyes(x, tolerance)) == 0
+
+
+def test_the_eyelid_closes_over_the_eyeball():
+    anatomy, vertex_of = head_anatomy()
+    d = displacement(anatomy, anatomy.solve({"orbicularis_oculi_l": 1.0}))
+    assert d[vertex_of["3.1"], 1] < 0  # upper lid down
+    assert d[vertex_of["3.3"], 1] > 0  # lower lid up
+
+
+@pytest.mark.parametrize("muscle", ["frontalis_major_l", "orbicularis_oris", "risorius_r"])
+def test_adaptive_solve_matches_the_full_solve(face, muscle):
+    anatomy, _ = face
+    adaptive = anatomy.solve({muscle: 0.6})
+    assert anatomy.last_stats.dynamic_nodes <= len(anatomy.soft_nodes)
+    full = anatomy.solve({muscle: 0.6}, adaptive=False)
+    assert anatomy.last_stats.dynamic_nodes == len(anatomy.soft_nodes)
+    largest = np.linalg.norm(full - anatomy.skin.vertices, axis=1).max()
+    assert largest > 0.01 * anatomy.fapu.MW0
+    # the stated tolerance: within 3% of the largest displacement
+    assert np.linalg.norm(adaptive - full, axis=1).max() < 0.03 * largest
+
+
+def test_dynamic_set_holds_the_zone_of_influence(face):
+    anatomy, _ = face
+    muscle = anatomy.muscles["zygomaticus_major_l"]
+    assert set(muscle.nodes) <= set(anatomy.dynamic_set("zygomaticus_major_l"))
+
+
+def test_missing_feature_points_are_named_with_their_muscles():
+    skin, points, _ = candide_inputs()
+    lacking = {k: v for k, v in points.items() if k not in ("5.3", "2.13")}
+    with pytest.raises(MissingFeaturePoints) as caught:
+        build_anatomy(skin, lacking)
+    message = str(caught.value)
+    assert "zygomaticus_major_l needs 5.3" in message and "jaw needs 2.13" in message
+    anatomy = build_anatomy(skin, lacking, allow_missing=True)
+    assert "zygomaticus_major_l" not in anatomy.muscles and anatomy.jaw is None
+    assert "zygomaticus_major_r" in anatomy.muscles
+
+
+def test_closed_lips_of_coincident_vertices_are_not_sewn():
+    # CANDIDE-3's mouth is a row of coincident vertices: 2.2 and 2.3 sit at one point.
+    anatomy, vertex_of = candide_anatomy()
+    upper, lower = vertex_of["2.2"], vertex_of["2.3"]
+    assert np.allclose(anatomy.skin.vertices[upper], anatomy.skin.vertices[lower])
+    cu, cl = anatomy.columns_of_vertices[upper], anatomy.columns_of_vertices[lower]
+    assert cu != cl
+    w = anatomy.layers.n_columns
+    columns = anatomy.springs.pairs % w
+    assert not ((columns == [cu, cl]).all(axis=1) | (columns == [cl, cu]).all(axis=1)).any()
+
+
+def test_texture_seam_duplicates_are_welded_for_the_lattice():
+    skin, points, vertex_of = candide_inputs()
+    # Split the mesh along a seam: triangles on the face's left get their own copies of the
+    # midline vertices, as a UV seam down the middle of the face would.
+    vertices = skin.vertices.copy()
+    triangles = skin.triangles.copy()
+    midline = np.flatnonzero(np.abs(vertices[:, 0]) < 1e-6)
+    copies = {int(v): len(vertices) + k for k, v in enumerate(midline)}
+    left = vertices[triangles].mean(axis=1)[:, 0] > 0
+    for t in np.flatnonzero(left):
+        triangles[t] = [copies.get(int(v), int(v)) for v in triangles[t]]
+    seamed = afm.Part("skin", np.concatenate([vertices, vertices[midline]]), triangles, role="skin")
+    whole = build_anatomy(skin, points)
+    split = build_anatomy(seamed, points)
+    assert split.layers.n_columns == whole.layers.n_columns
+    a = whole.solve({"orbicularis_oris": 0.6})
+    b = split.solve({"orbicularis_oris": 0.6})[: len(vertices)]
+    largest = np.linalg.norm(a - skin.vertices, axis=1).max()
+    assert np.linalg.norm(a - b, axis=1).max() < 0.02 * largest
+    # both copies of a seam vertex move together: the skin does not tear
+    moved = split.solve({"orbicularis_oris": 0.6})
+    original, copy = midline[0], copies[int(midline[0])]
+    assert np.allclose(moved[original], moved[copy])
+
+
+def test_a_part_with_several_pieces_keeps_the_chin_piece_as_skin(tmp_path):
+    parts, points, _ = head_inputs()
+    skin, eye = parts["skin"], parts["eye_l"]
+    merged = afm.Part(
+        "face",
+        np.concatenate([skin.vertices, eye.vertices]),
+        np.concatenate([skin.triangles, eye.triangles + len(skin.vertices)]),
+    )
+    afm.write_mesh([merged, parts["eye_r"]], tmp_path / "merged.obj")
+    fdps = {}
+    for name, position in points.items():
+        part = "face" if name != "3.6" else "eye_r"
+        source = merged if part == "face" else parts["eye_r"]
+        index = int(np.argmin(np.linalg.norm(source.vertices - position, axis=1)))
+        fdps[name] = (part, index)
+    afm.write_fdp(fdps, tmp_path / "merged.fdp")
+    from afm.builder.inputs import load_inputs
+
+    inputs = load_inputs(tmp_path / "merged.obj", tmp_path / "merged.fdp")
+    assert len(inputs.skin) == len(skin)
+    roles = {p.role for p in inputs.parts.values()}
+    assert {"skin", "eye_l", "eye_r"} <= roles
+    assert inputs.fdps["3.5"][0] != "face"  # the pupil moved with its eyeball's new part
+
+
+def test_anatomy_layers_lie_inside_the_skin(face):
+    anatomy, _ = face
+    layers = anatomy.layers
+    w = layers.n_columns
+    depth = np.linalg.norm(layers.positions[SKULL * w :] - layers.surface, axis=1)
+    assert np.all(depth > 0) and np.all(
+        depth <= 1.5 * anatomy.params.layers.skull_depth * anatomy.fapu.ES0 + 1e-9
+    )
