@@ -20,6 +20,10 @@ import fapstream
 
 # name -> "module:attribute" of a click command, imported on first use.
 LAZY_COMMANDS = {
+    "build": (
+        "afm.builder.cli:command",
+        "Build an Animatable Face Model from a mesh and its FDPs.",
+    ),
     "snapshot": ("player.snapshot:command", "Render a still of one pose of a face model to PNG."),
     "head": ("afm.head.cli:command", "Generate the procedural human head (OBJ + FDP)."),
     "anatomy": (

@@ -83,6 +83,8 @@ def anatomy_picture(anatomy, path: str | Path, size: tuple[int, int] = (1400, 70
         face, scalars="zone", cmap="magma", clim=(0, 1), show_scalar_bar=False, smooth_shading=True
     )
     for muscle in anatomy.muscles.values():
+        if not hasattr(muscle, "epicentre") and not hasattr(muscle, "attachment_position"):
+            continue  # a guide force of the build, not a muscle
         if hasattr(muscle, "attachment_position"):
             a, b = muscle.attachment_position, muscle.insertion_position
             plotter.add_mesh(

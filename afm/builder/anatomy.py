@@ -81,6 +81,7 @@ class Anatomy:
     _dynamic_sets: dict = field(default_factory=dict)
     _calibration: dict = field(default_factory=dict)
     last_stats: SolveStats | None = None
+    last_nodes: np.ndarray | None = None
 
     # -- sizes -----------------------------------------------------------------------------------
 
@@ -93,6 +94,31 @@ class Anatomy:
         """Every node that can move: the epidermis, dermis and hypodermis of every column."""
         return np.arange(SKULL * self.layers.n_columns)
 
+    # -- guide forces ----------------------------------------------------------------------------
+
+    def add_guide(self, point: np.ndarray, axis: int) -> str:
+        """Register a `muscles.GuideForce` round the skin point nearest ``point`` along axis
+        ``axis`` (0 x, 1 y, 2 z); returns its name, usable like a muscle's in `solve`."""
+        layers = self.layers
+        column = int(np.argmin(np.linalg.norm(layers.surface - point, axis=1)))
+        name = f"guide:{column}:{'xyz'[axis]}"
+        if name not in self.muscles:
+            # A push spread over at least two rings of triangles, so that a coarse mesh does not
+            # fold under it.
+            around = layers.triangles[(layers.triangles == column).any(axis=1)]
+            ring = np.linalg.norm(layers.surface[around] - layers.surface[column], axis=2).max()
+            radius = max(0.08 * self.fapu.MW0, 2.0 * float(ring))
+            distance = np.linalg.norm(layers.surface - layers.surface[column], axis=1)
+            near = np.flatnonzero(distance < radius)
+            weights = np.exp(-((distance[near] / (0.5 * radius)) ** 2))
+            nodes, weights = _both_layers(
+                layers, HYPODERMIS * layers.n_columns + near, weights * self.params.muscles.strength
+            )
+            direction = np.zeros(3)
+            direction[axis] = 1.0
+            self.muscles[name] = M.GuideForce(name, direction, radius, nodes, weights)
+        return name
+
     # -- solving ---------------------------------------------------------------------------------
 
     def solve(
@@ -101,14 +127,15 @@ class Anatomy:
         jaw: JawPose | None = None,
         *,
         adaptive: bool = True,
+        start: np.ndarray | None = None,
     ) -> np.ndarray:
         """The skin's vertices (V, 3) at equilibrium under ``contractions`` and ``jaw``.
 
         With ``adaptive`` only the dynamic node sets of the active muscles (and of the jaw) are
         integrated (paper 3.4); the rest of the lattice keeps its rest position.
         """
-        x = self.solve_nodes(contractions, jaw, adaptive=adaptive)
-        return self.skin_positions(x)
+        self.last_nodes = self.solve_nodes(contractions, jaw, adaptive=adaptive, start=start)
+        return self.skin_positions(self.last_nodes)
 
     def solve_nodes(
         self,
@@ -116,8 +143,10 @@ class Anatomy:
         jaw: JawPose | None = None,
         *,
         adaptive: bool = True,
+        start: np.ndarray | None = None,
     ) -> np.ndarray:
-        """Like `solve`, but all lattice nodes (N, 3)."""
+        """Like `solve`, but all lattice nodes (N, 3). ``start`` (N, 3) is a first guess, e.g.
+        the equilibrium of a nearby configuration."""
         contractions = {k: float(v) for k, v in (contractions or {}).items() if v}
         unknown = sorted(set(contractions) - set(self.muscles))
         if unknown:
@@ -131,10 +160,14 @@ class Anatomy:
             dynamic = self._adaptive_set(contractions, jaw)
         else:
             dynamic = self.soft_nodes
-        return self._equilibrium(contractions, jaw, dynamic)
+        return self._equilibrium(contractions, jaw, dynamic, start)
 
     def _equilibrium(
-        self, contractions: dict[str, float], jaw: JawPose, dynamic: np.ndarray
+        self,
+        contractions: dict[str, float],
+        jaw: JawPose,
+        dynamic: np.ndarray,
+        start: np.ndarray | None = None,
     ) -> np.ndarray:
         system = self._system(dynamic)
         x = self.layers.positions.copy()
@@ -159,8 +192,30 @@ class Anatomy:
         skull = slice(SKULL * self.layers.n_columns, None)
         total = SolveStats(dynamic_nodes=len(dynamic))
         done, step, y = 0.0, 1.0, rest.copy()
+        if start is not None:
+            # From a nearby equilibrium the whole load is one increment; fall back on the
+            # continuation from rest only if that fails.
+            y = start.copy()
+            y[skull] = x[skull]
+            warm, stats = equilibrium(
+                y,
+                system,
+                self.springs,
+                self.tets,
+                self.params.layers,
+                external,
+                constraints,
+                self.params.solver,
+                self.force_scale,
+                self.fapu.MW0,
+            )
+            if stats.converged:
+                self.last_stats = stats
+                return warm
+            y = rest.copy()
         smallest = 1.0 / self.params.solver.max_increments
-        while done < 1.0:
+        budget = self.params.solver.max_total_steps
+        while done < 1.0 and total.steps < budget:
             step = min(step, 1.0 - done)
             fraction = done + step
             trial = y.copy()
@@ -261,6 +316,8 @@ class Anatomy:
         target = self.muscles[muscle]
         if isinstance(target, M.LinearMuscle):
             wanted = self.params.muscles.full_contraction * target.length
+        elif isinstance(target, M.GuideForce):
+            wanted = 0.1 * self.fapu.MW0  # a unit guide moves the skin by a tenth of the mouth
         else:
             wanted = self.params.muscles.full_closure * target.semi_minor
         moved = float(np.linalg.norm(response[: SKULL * self.layers.n_columns], axis=1).max())
@@ -570,8 +627,10 @@ def _place_muscles(layers: NodeLayers, points, params: BuilderParams, lacking) -
         epicentre = spec.epicentre(points)
         semi_minor = abs(float(points[spec.semi_minor][1] - epicentre[1]))
         semi_major = abs(float(points[spec.semi_major][0] - epicentre[0]))
+        # A sphincter rings an orifice: the lid margins and the inner lips, which face each other
+        # across the opening (and so count as cavity walls), are its own.
         skin_zone, weights = M.sphincter_zone(
-            x, outer, epicentre, semi_major, semi_minor, params.muscles.sphincter_depth
+            x, np.arange(w), epicentre, semi_major, semi_minor, params.muscles.sphincter_depth
         )
         nodes, weights = _both_layers(layers, HYPODERMIS * w + skin_zone, weights * strength)
         muscles[spec.name] = M.SphincterMuscle(

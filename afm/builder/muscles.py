@@ -189,6 +189,27 @@ class SphincterMuscle:
         return self.nodes, contraction * self.weights[:, None] * towards / np.maximum(length, 1e-12)
 
 
+@dataclass
+class GuideForce:
+    """A push on the skin round one feature point, in a fixed direction.
+
+    Not a muscle: the build uses it where the 25-muscle map has no muscle for a FAP's direction
+    (it lacks, for example, the levator palpebrae, the depressor labii inferioris, the buccinator),
+    as a finger pressing on the face would. The skin still moves to the lattice's equilibrium, so
+    the deformation around the point is the tissue's own; the build report says how much of each
+    target such guidance contributes.
+    """
+
+    name: str
+    direction: np.ndarray
+    radius: float
+    nodes: np.ndarray
+    weights: np.ndarray
+
+    def forces(self, positions: np.ndarray, contraction: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.nodes, contraction * self.weights[:, None] * self.direction[None, :]
+
+
 def linear_zone(
     positions: np.ndarray,
     candidates: np.ndarray,

@@ -92,8 +92,10 @@ class SolverParams:
     force_tolerance: float = 5e-3
     step_tolerance: float = 5e-4
     max_steps: int = 40
-    #: A solve that does not converge is redone in 2, 4, ... load increments, up to this many.
+    #: A solve that does not converge is redone in 2, 4, ... load increments, up to this many,
+    #: and gives up (reporting that it did not converge) after this many steps in all.
     max_increments: int = 8
+    max_total_steps: int = 150
     #: Conjugate-gradient iterations per step, and their relative tolerance.
     cg_iterations: int = 30
     cg_tolerance: float = 1e-8

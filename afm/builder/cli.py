@@ -1,0 +1,92 @@
+"""``afm build``: an Animatable Face Model from a mesh and its feature points, by simulation."""
+
+from __future__ import annotations
+
+import json
+
+import click
+
+from fapstream._atomic import atomic_output
+
+
+@click.command("build")
+@click.argument("mesh", type=click.Path(dir_okay=False))
+@click.argument("fdp_file", metavar="FDPFILE", type=click.Path(dir_okay=False))
+@click.option(
+    "-o", "--output", required=True, type=click.Path(dir_okay=False), help="The .afm to write."
+)
+@click.option(
+    "--part",
+    "parts",
+    multiple=True,
+    type=click.Path(dir_okay=False),
+    help="Another mesh file with parts of the head (eyes, teeth, tongue); repeatable.",
+)
+@click.option("--report", type=click.Path(dir_okay=False), help="Write the build report as JSON.")
+@click.option(
+    "--allow-missing",
+    is_flag=True,
+    help="Leave out the muscles (and their FAPs) whose feature points are missing, and report them.",
+)
+@click.option(
+    "--fap",
+    "faps",
+    multiple=True,
+    type=click.IntRange(3, 68),
+    help="Build only these low-level FAPs (repeatable); all by default.",
+)
+@click.option(
+    "--low-level-only", is_flag=True, help="Leave out visemes and expressions (a quicker build)."
+)
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def command(
+    mesh, fdp_file, output, parts, report, allow_missing, faps, low_level_only, quiet
+) -> None:
+    """Build an Animatable Face Model from MESH and its MPEG-4 feature points FDPFILE.
+
+    The skin (the surface holding FDP 2.1) becomes a multi-layer tissue with muscles placed from
+    the feature points, a skull and a movable jaw; every morph target (one or two per low-level
+    FAP, one per viseme and expression) is the equilibrium of that anatomy. Eyes, lower teeth and
+    tongue, in MESH or given with --part, become rigid parts.
+
+    Example: afm build samples/head.obj samples/head.fdp -o face.afm --report build.json
+    """
+    import afm
+    from afm.builder.inputs import load_inputs
+    from afm.builder.mapping import FAP_ACTIONS
+    from afm.builder.synthesis import synthesize
+    from afm.cli import user_errors
+
+    if not output.lower().endswith(".afm"):
+        raise click.BadParameter("the model is written as .afm", param_hint="-o")
+    with user_errors():
+        inputs = load_inputs(mesh, fdp_file, tuple(parts))
+    total = len([n for n in FAP_ACTIONS if not faps or n in faps]) * 2 + 20
+    with click.progressbar(
+        length=total, label="building", show_pos=True, item_show_func=lambda x: x, file=None
+    ) as bar:
+
+        def progress(label: str) -> None:
+            if not quiet:
+                bar.update(1, label)
+
+        with user_errors():
+            model, build = synthesize(
+                inputs,
+                allow_missing=allow_missing,
+                faps=list(faps) or None,
+                high_level=not low_level_only,
+                progress=progress,
+            )
+    afm.save(model, output)
+    if report:
+        with atomic_output(report) as handle:
+            json.dump(build.as_dict(), handle, indent=1)
+    built = sum(k.supported for k in build.keys)
+    click.echo(
+        f"wrote {output}: {len(model.fap_targets)} FAPs ({built} keys), {len(model.visemes)} visemes, "
+        f"{len(model.expressions)} expressions, {len(model.rigid)} rigid channels; "
+        f"{len(model.unsupported)} FAPs unsupported; TB {build.tb:.2f} s, TAFM {build.tafm:.1f} s"
+    )
+    for note in build.notes:
+        click.echo(f"note: {note}")

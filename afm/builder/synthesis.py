@@ -1,0 +1,550 @@
+"""Morph-target synthesis (paper section 4, taken further): an Animatable Face Model from the
+anatomy, every target out of the simulation.
+
+For each low-level FAP and each direction that the anatomy can move, the amounts of its actuators
+(`mapping.FAP_ACTIONS`) are solved so that the FAP's feature point moves by the reference value in
+the FAP's direction: a bounded least-squares fit on the linearised responses (one back-substitution
+per actuator, shared by every FAP), then the nonlinear equilibrium there, then a correction from
+what the equilibrium really did, and its equilibrium. The key's reference value is then the FAP
+value the simulated target performs (its feature point's move along the FAP's direction, in FAP
+units), so that playing the value moves the point by exactly that; the build report gives the
+requested value beside it. A direction the anatomy cannot perform within 20 degrees, or by at
+least a third of the requested amount, is left out and reported, never faked.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+import fapstream
+from afm.builder.anatomy import Anatomy
+from afm.builder.inputs import BuildInputs
+from afm.builder.mapping import (
+    CANNOT,
+    EXPRESSIONS,
+    FAP_ACTIONS,
+    JAW_LIMITS,
+    MAX_CONTRACTION,
+    MAX_SPHINCTER,
+    VISEMES,
+    Actuators,
+    Configuration,
+)
+from afm.builder.params import BuilderParams
+from afm.builder.skull import JawPose
+from afm.model import (
+    AnimatableFaceModel,
+    Displacement,
+    MorphKey,
+    MorphTarget,
+    RigidChannel,
+)
+
+MAX_ANGLE = 20.0  # degrees between the achieved move and the FAP's direction
+GUIDE_PENALTY = 0.3  # what a unit of guide force costs in the fit, against the target
+MUSCLE_PENALTY = 0.05  # ... and a unit of muscle contraction: muscles first, in moderation
+FIT_ROUNDS = 4  # equilibria per key at most (each from the last)
+FIT_TOLERANCE = 0.03  # of the target's length
+MIN_SHARE = 1.0 / 3.0  # of the requested reference value
+JAW_PROBE = {"open": 0.02, "thrust": 0.01, "shift": 0.01}  # radians, fractions of MW0
+
+
+@dataclass
+class KeyReport:
+    """What the build did for one key of one FAP (or why it could not)."""
+
+    fap: int
+    name: str
+    sign: int
+    supported: bool
+    reason: str = ""
+    requested_reference: float = 0.0
+    reference: float = 0.0
+    expected: list[float] = field(default_factory=list)
+    achieved: list[float] = field(default_factory=list)
+    ratio: float = 0.0
+    angle: float = 0.0
+    muscles: dict[str, float] = field(default_factory=dict)
+    jaw: dict[str, float] = field(default_factory=dict)
+    dynamic_nodes: int = 0
+    seconds: float = 0.0
+    converged: bool = True
+    guide_share: float = 0.0  # share of the move that guide forces, not muscles, asked for
+    inverted_triangles: int = 0  # skin triangles turned inside out at the reference value
+    inside_skull: int = 0  # lattice nodes inside the skull (past their bone)
+    inside_eyes: int = 0  # lattice nodes inside an eyeball
+
+
+@dataclass
+class BuildReport:
+    """The whole build: every key, the high-level targets, the rigid channels and the totals."""
+
+    keys: list[KeyReport] = field(default_factory=list)
+    high_level: list[dict] = field(default_factory=list)
+    rigid: list[dict] = field(default_factory=list)
+    unsupported: dict[int, str] = field(default_factory=dict)
+    tb: float = 0.0
+    tafm: float = 0.0
+    vertices: int = 0
+    notes: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {
+            "vertices": self.vertices,
+            "tb_seconds": round(self.tb, 3),
+            "tafm_seconds": round(self.tafm, 3),
+            "keys": [asdict(k) for k in self.keys],
+            "high_level": self.high_level,
+            "rigid": self.rigid,
+            "unsupported": {str(k): v for k, v in sorted(self.unsupported.items())},
+            "notes": self.notes,
+        }
+
+
+class Synthesizer:
+    """Fits and solves targets on one anatomy; keeps the linearised responses it has computed."""
+
+    def __init__(self, anatomy: Anatomy) -> None:
+        self.anatomy = anatomy
+        self._responses: dict[str, np.ndarray] = {}
+
+    # -- actuators -------------------------------------------------------------------------------
+
+    def _pose(self, jaw: dict[str, float]) -> JawPose:
+        mw = self.anatomy.fapu.MW0
+        return JawPose(
+            open=jaw.get("open", 0.0),
+            thrust=jaw.get("thrust", 0.0) * mw,
+            shift=jaw.get("shift", 0.0) * mw,
+        )
+
+    def response(self, actuator: str) -> np.ndarray:
+        """Skin displacement (V, 3) per unit of an actuator, linearised (cached)."""
+        if actuator not in self._responses:
+            a = self.anatomy
+            if actuator.startswith("jaw:"):
+                dof = actuator[4:]
+                probe = JAW_PROBE[dof]
+                nodes = a.linear_response({}, self._pose({dof: probe}))
+                nodes = nodes / probe
+            else:
+                nodes = a.linear_response({actuator: 1.0}, JawPose())
+            self._responses[actuator] = (
+                a.skin_positions(a.layers.positions + nodes) - a.skin.vertices
+            )
+        return self._responses[actuator]
+
+    def solve(
+        self, muscles: dict[str, float], jaw: dict[str, float], start: np.ndarray | None = None
+    ) -> np.ndarray:
+        """(V, 3) skin displacement at the equilibrium of a configuration."""
+        a = self.anatomy
+        moved = a.solve({m: c for m, c in muscles.items() if c}, self._pose(jaw), start=start)
+        return moved - a.skin.vertices
+
+    # -- fitting a key ---------------------------------------------------------------------------
+
+    def fit(self, vertex: int, target: np.ndarray, actuators: Actuators) -> Fit:
+        """Amounts of ``actuators`` that move ``vertex`` by ``target``, and the displacement.
+
+        Guide forces along x, y and z at the vertex join the anatomical actuators, weighted so
+        that the least-squares fit uses them only for what the muscles and the jaw cannot do.
+        """
+        from scipy.optimize import lsq_linear
+
+        a = self.anatomy
+        guides = [a.add_guide(a.skin.vertices[vertex], axis) for axis in range(3)]
+        names = list(actuators.muscles) + [f"jaw:{dof}" for dof in actuators.jaw] + guides
+        jacobian = np.column_stack([self.response(n)[vertex] for n in names])
+        lower, upper = [], []
+        for n in names:
+            if n.startswith("jaw:"):
+                lo, hi = JAW_LIMITS[n[4:]]
+            elif n.startswith("guide:"):
+                lo, hi = -np.inf, np.inf
+            elif n.startswith("orbicularis"):
+                lo, hi = 0.0, MAX_SPHINCTER
+            else:
+                lo, hi = 0.0, MAX_CONTRACTION
+            lower.append(lo)
+            upper.append(hi)
+        lower, upper = np.array(lower), np.array(upper)
+        scale = float(np.linalg.norm(jacobian, axis=0).max())
+        weights = np.array(
+            [GUIDE_PENALTY if n.startswith("guide:") else MUSCLE_PENALTY for n in names]
+        )
+        damping = np.diag(weights * scale)
+
+        def least_squares(model: np.ndarray) -> np.ndarray:
+            system = np.vstack([model, damping])
+            rhs = np.concatenate([target, np.zeros(len(names))])
+            return lsq_linear(system, rhs, bounds=(lower, upper)).x
+
+        # Fit on the linearised model, solve the equilibrium there, and correct the model with
+        # what the equilibrium really did (Broyden's secant update, starting from rest): a few
+        # rounds bring the nonlinear move onto the target, each from the last equilibrium.
+        model = jacobian.copy()
+        amounts = least_squares(model)
+        previous_amounts = np.zeros(len(names))
+        previous_move = np.zeros(3)
+        start = None
+        best = None
+        for _ in range(FIT_ROUNDS):
+            field_ = self.solve(*_split(names, amounts), start=start)
+            start = a.last_nodes
+            move = field_[vertex]
+            miss = float(np.linalg.norm(target - move))
+            if best is None or miss < best[0]:
+                best = (miss, amounts, field_, a.last_nodes, a.last_stats)
+            if miss < FIT_TOLERANCE * np.linalg.norm(target):
+                break
+            step, change = amounts - previous_amounts, move - previous_move
+            if step @ step > 0:
+                model = model + np.outer(change - model @ step, step) / (step @ step)
+            previous_amounts, previous_move = amounts, move
+            amounts = least_squares(model)
+        # The closest equilibrium of the rounds is the key (and the anatomy's last result).
+        _, amounts, field_, a.last_nodes, a.last_stats = best
+        muscles, jaw = _split(names, amounts)
+        guided = jacobian[:, len(names) - 3 :] @ amounts[len(names) - 3 :]
+        return Fit(muscles, jaw, field_, float(np.linalg.norm(guided) / np.linalg.norm(target)))
+
+
+@dataclass
+class Fit:
+    muscles: dict[str, float]
+    jaw: dict[str, float]
+    field: np.ndarray
+    guide_share: float
+
+
+def _split(names: list[str], amounts: np.ndarray) -> tuple[dict, dict]:
+    muscles = {n: float(a) for n, a in zip(names, amounts, strict=True) if not n.startswith("jaw:")}
+    jaw = {n[4:]: float(a) for n, a in zip(names, amounts, strict=True) if n.startswith("jaw:")}
+    return muscles, jaw
+
+
+def synthesize(
+    inputs: BuildInputs,
+    params: BuilderParams | None = None,
+    *,
+    allow_missing: bool = False,
+    faps: list[int] | None = None,
+    high_level: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[AnimatableFaceModel, BuildReport]:
+    """Build the AFM of ``inputs`` (see the module's docstring); ``faps`` limits the FAPs built,
+    ``high_level=False`` leaves out visemes and expressions (for quick builds)."""
+    say = progress or (lambda label: None)
+    report = BuildReport(vertices=len(inputs.skin))
+    start = time.perf_counter()
+    anatomy = inputs.anatomy(params, allow_missing=allow_missing)
+    report.tb = anatomy.build_seconds
+    report.notes += list(inputs.notes)
+    for muscle, points in anatomy.skipped_muscles.items():
+        report.notes.append(f"left out {muscle}: needs {', '.join(points)}")
+    synth = Synthesizer(anatomy)
+    skin = inputs.skin
+    fdps = inputs.fdps
+    mw = anatomy.fapu.MW0
+    threshold = 1e-4 * mw
+
+    fap_targets: dict[int, list[MorphKey]] = {}
+    jaw_keys: dict[int, KeyReport] = {}
+    for number, action in sorted(FAP_ACTIONS.items()):
+        if faps is not None and number not in faps:
+            continue
+        fap = fapstream.FAPS[number]
+        point = fap.feature_point
+        if point not in fdps or fdps[point][0] != skin.name:
+            report.unsupported[number] = f"feature point {point} is not on the skin"
+            continue
+        keys = []
+        for sign, actuators in ((1, action.positive), (-1, action.negative)):
+            if actuators is None:
+                continue
+            say(f"FAP {number} {fap.name} {'+' if sign > 0 else '-'}")
+            key_report, key = _build_key(
+                synth, number, sign, action.reference, actuators, fdps[point][1], threshold
+            )
+            report.keys.append(key_report)
+            if key is not None:
+                keys.append(key)
+                if number in (3, 14, 15) and sign > 0:
+                    jaw_keys[number] = key_report
+        if keys:
+            fap_targets[number] = keys
+        elif number not in report.unsupported:
+            reasons = "; ".join(k.reason for k in report.keys if k.fap == number)
+            report.unsupported[number] = reasons or "no actuator"
+    for number, reason in CANNOT.items():
+        report.unsupported.setdefault(number, reason)
+
+    visemes = _high_level(synth, VISEMES, "viseme", report, say, threshold) if high_level else {}
+    expressions = (
+        _high_level(synth, EXPRESSIONS, "expression", report, say, threshold) if high_level else {}
+    )
+    rigid, head_pivot = _rigid_channels(inputs, anatomy, jaw_keys, report)
+    report.tafm = time.perf_counter() - start - report.tb
+
+    model = AnimatableFaceModel(
+        parts=list(inputs.parts.values()),
+        fdps=fdps,
+        fapu=anatomy.fapu,
+        fap_targets=fap_targets,
+        visemes=visemes,
+        expressions=expressions,
+        rigid=rigid,
+        head_pivot=head_pivot,
+        unsupported={
+            n: r
+            for n, r in report.unsupported.items()
+            if n not in fap_targets and n not in {c.fap for c in rigid}
+        },
+        provenance={
+            "tool": f"afmplay {_version()} afm build",
+            "source": inputs.source,
+            "source_sha256": inputs.sha256,
+            "builder": anatomy.params.as_dict(),
+            "tb_seconds": round(report.tb, 3),
+            "tafm_seconds": round(report.tafm, 3),
+        },
+    )
+    return model, report
+
+
+def _version() -> str:
+    import afm
+
+    return afm.__version__
+
+
+def _checks(synth: Synthesizer, field_: np.ndarray, jaw: dict) -> dict:
+    """What must not happen in a target: triangles turned over, tissue inside bone or an eye."""
+    a = synth.anatomy
+    skin = a.skin
+    before = _triangle_normals(skin.vertices, skin.triangles)
+    after = _triangle_normals(skin.vertices + field_, skin.triangles)
+    # A sliver of next to no area has no orientation to lose (meshes made by others have some).
+    area = np.linalg.norm(before, axis=1)
+    real = area > 1e-2 * np.median(area)
+    tolerance = 1e-3 * a.fapu.MW0
+    return {
+        "inverted_triangles": int((((before * after).sum(axis=1) < 0) & real).sum()),
+        "inside_skull": int(len(a.inside_skull(a.last_nodes, tolerance, synth._pose(jaw)))),
+        "inside_eyes": int(len(a.inside_eyes(a.last_nodes, tolerance))),
+    }
+
+
+def _triangle_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    v = np.asarray(vertices, dtype=np.float64)
+    return np.cross(
+        v[triangles[:, 1]] - v[triangles[:, 0]], v[triangles[:, 2]] - v[triangles[:, 0]]
+    )
+
+
+def _build_key(synth: Synthesizer, number, sign, requested, actuators, vertex, threshold):
+    """One key of a FAP; when the equilibrium folds the skin, enters bone or an eye, or does not
+    converge, the key is tried once more at half the reference value."""
+    report, key = _attempt_key(synth, number, sign, requested, actuators, vertex, threshold)
+    if key is None and report.reason.startswith(RETRY):
+        report, key = _attempt_key(synth, number, sign, requested / 2, actuators, vertex, threshold)
+    return report, key
+
+
+RETRY = "the equilibrium"
+
+
+def _attempt_key(synth: Synthesizer, number, sign, requested, actuators, vertex, threshold):
+    fap = fapstream.FAPS[number]
+    unit = synth.anatomy.fapu.unit(number)
+    direction = sign * np.asarray(fap.direction)
+    target = requested * unit * direction
+    started = time.perf_counter()
+    fit = synth.fit(vertex, target, actuators)
+    muscles, jaw, field_ = fit.muscles, fit.jaw, fit.field
+    stats = synth.anatomy.last_stats
+    achieved = field_[vertex]
+    length = float(np.linalg.norm(achieved))
+    along = float(achieved @ direction)
+    angle = float(np.degrees(np.arccos(np.clip(along / max(length, 1e-300), -1, 1))))
+    reference = round(along / unit)
+    report = KeyReport(
+        fap=number,
+        name=fap.name,
+        sign=sign,
+        supported=False,
+        requested_reference=sign * requested,
+        reference=sign * reference,
+        expected=(reference * unit * direction).tolist(),
+        achieved=achieved.tolist(),
+        ratio=length / max(abs(reference) * unit, 1e-300),
+        angle=angle,
+        muscles={m: round(c, 4) for m, c in muscles.items() if not m.startswith("guide:")},
+        guide_share=round(fit.guide_share, 3),
+        jaw={k: round(v, 5) for k, v in jaw.items()},
+        dynamic_nodes=stats.dynamic_nodes if stats else 0,
+        seconds=time.perf_counter() - started,
+        converged=bool(stats.converged) if stats else True,
+        **_checks(synth, field_, jaw),
+    )
+    if not report.converged:
+        report.reason = f"{RETRY} was not reached within the solver's steps"
+        return report, None
+    if report.inverted_triangles or report.inside_skull or report.inside_eyes:
+        report.reason = (
+            f"{RETRY} folds {report.inverted_triangles} triangles, puts {report.inside_skull} "
+            f"nodes in bone and {report.inside_eyes} in an eye"
+        )
+        return report, None
+    if angle > MAX_ANGLE:
+        report.reason = (
+            f"the anatomy moves {fap.feature_point} {angle:.0f} degrees off the FAP's direction"
+        )
+        return report, None
+    if reference < MIN_SHARE * requested:
+        report.reason = (
+            f"the anatomy moves {fap.feature_point} by {reference} of the {requested:g} units asked"
+        )
+        return report, None
+    report.supported = True
+    key = MorphKey(
+        {synth.anatomy.skin.name: Displacement.from_dense(field_, threshold)},
+        reference=sign * reference,
+    )
+    return report, key
+
+
+def _high_level(synth, table: dict[int, Configuration], what: str, report, say, threshold) -> dict:
+    out = {}
+    for number, configuration in table.items():
+        muscles = {m: c for m, c in configuration.muscles.items() if m in synth.anatomy.muscles}
+        name = (fapstream.VISEMES if what == "viseme" else fapstream.EXPRESSIONS)[number].name
+        say(f"{what} {number} {name}")
+        started = time.perf_counter()
+        # A configuration that folds the skin or enters bone on this mesh is played at half
+        # strength (and again), never taken as it is.
+        strength = 1.0
+        for _ in range(3):
+            muscles_now = {m: c * strength for m, c in muscles.items()}
+            jaw = (
+                {"open": configuration.jaw_open * strength}
+                if configuration.jaw_open and synth.anatomy.jaw
+                else {}
+            )
+            field_ = synth.solve(muscles_now, jaw)
+            checks = _checks(synth, field_, jaw)
+            if not any(checks.values()):
+                break
+            strength *= 0.5
+        muscles = muscles_now
+        out[number] = MorphTarget(
+            {synth.anatomy.skin.name: Displacement.from_dense(field_, threshold)}
+        )
+        report.high_level.append(
+            {
+                "kind": what,
+                "number": number,
+                "name": name,
+                "description": configuration.description,
+                "muscles": muscles,
+                "jaw_open": jaw.get("open", 0.0),
+                "seconds": round(time.perf_counter() - started, 3),
+                "converged": bool(synth.anatomy.last_stats.converged),
+                "strength": strength,
+                **checks,
+            }
+        )
+    return out
+
+
+def _rigid_channels(inputs: BuildInputs, anatomy: Anatomy, jaw_keys: dict, report: BuildReport):
+    """Eyeballs turn about their centres; lower teeth and tongue ride on the jaw; the head turns."""
+    from afm.builder.geometry import fit_sphere
+
+    channels: list[RigidChannel] = []
+    fapu = anatomy.fapu
+    for part in inputs.parts.values():
+        if part.role in ("eye_l", "eye_r"):
+            centre, radius = fit_sphere(part.vertices)
+            left = part.role == "eye_l"
+            channels += [
+                RigidChannel(
+                    23 if left else 24,
+                    part.name,
+                    "rotate",
+                    (0, 1, 0),
+                    fapstream.ANGLE_UNIT,
+                    tuple(centre),
+                ),
+                RigidChannel(
+                    25 if left else 26,
+                    part.name,
+                    "rotate",
+                    (1, 0, 0),
+                    fapstream.ANGLE_UNIT,
+                    tuple(centre),
+                ),
+                RigidChannel(
+                    27 if left else 28, part.name, "translate", (0, 0, 1), fapu.ES0 / 1024.0
+                ),
+            ]
+    jaw = anatomy.jaw
+    riders = [p for p in inputs.parts.values() if p.role in ("teeth_lower", "tongue")]
+    if jaw is not None and riders:
+        for number, key in jaw_keys.items():
+            reference = abs(key.reference)
+            if not reference:
+                continue
+            pose = Synthesizer(anatomy)._pose(key.jaw)
+            rotation, translation = jaw.transform(pose)
+            for part in riders:
+                if pose.open:
+                    channels.append(
+                        RigidChannel(
+                            number,
+                            part.name,
+                            "rotate",
+                            tuple(jaw.axis),
+                            pose.open / reference,
+                            tuple(jaw.pivot),
+                        )
+                    )
+                # what is left of the jaw's move once it has turned: the glide, thrust and shift
+                turned = rotation @ jaw.pivot
+                shift = translation - (jaw.pivot - turned)
+                size = float(np.linalg.norm(shift))
+                if size > 1e-9 * fapu.MW0:
+                    channels.append(
+                        RigidChannel(
+                            number, part.name, "translate", tuple(shift / size), size / reference
+                        )
+                    )
+    for channel in channels:
+        report.rigid.append(asdict(channel))
+    head_pivot = _head_pivot(inputs, anatomy)
+    if head_pivot is None:
+        for number in (48, 49, 50):
+            report.unsupported[number] = "no pivot for head rotation (needs 7.1 or the ear points)"
+    return channels, head_pivot
+
+
+def _head_pivot(inputs: BuildInputs, anatomy: Anatomy) -> np.ndarray | None:
+    """FDP 7.1 (top of the spine) taken into the neck: at its height, half-way through the neck
+    from the back; or, without it, below the ear points at the height of the jaw corners."""
+    points = inputs.points
+    skin = inputs.skin.vertices.astype(np.float64)
+    if "7.1" in points:
+        spine = points["7.1"]
+        near = np.abs(skin[:, 1] - spine[1]) < 0.1 * anatomy.fapu.MW0
+        front = skin[near, 2].max() if near.any() else spine[2]
+        return np.array([0.0, spine[1], 0.5 * (spine[2] + front)])
+    ears = [points[p] for p in ("10.7", "10.8", "10.9", "10.10") if p in points]
+    corners = [points[p] for p in ("2.13", "2.14") if p in points]
+    if ears and corners:
+        return np.array([0.0, np.mean([c[1] for c in corners]), np.mean([e[2] for e in ears])])
+    return None

@@ -1,0 +1,224 @@
+"""afm build: FAP-accurate targets out of the simulation, on our head and on CANDIDE-3."""
+
+import json
+from functools import cache
+
+import numpy as np
+import pytest
+from anatomies import candide_inputs, head_inputs
+from click.testing import CliRunner
+from conftest import corpus_files
+
+import afm
+import fapstream
+import player
+from afm.builder.inputs import BuildInputs, load_inputs
+from afm.builder.synthesis import MAX_ANGLE, synthesize
+from afm.cli import main
+
+PAIRS = ((6, 7), (31, 32))
+FAPS = [3, 6, 7, 19, 31, 32]
+
+
+def head_build_inputs(vertices: int = 600) -> BuildInputs:
+    parts, points, _ = head_inputs(vertices)
+    fdps = {}
+    for name, position in points.items():
+        for part_name, part in parts.items():
+            distance = np.linalg.norm(part.vertices - position, axis=1)
+            if distance.min() < 1e-6:
+                fdps[name] = (part_name, int(np.argmin(distance)))
+                break
+    fapu = afm.measure_fapu(points)
+    return BuildInputs({n: p.copy() for n, p in parts.items()}, fdps, fapu, "head", "test")
+
+
+@cache
+def head_build():
+    return synthesize(head_build_inputs(), faps=FAPS, high_level=False)
+
+
+@cache
+def candide_build():
+    skin, points, vertex_of = candide_inputs()
+    inputs = BuildInputs(
+        {"skin": skin.copy()},
+        {n: ("skin", i) for n, i in vertex_of.items()},
+        afm.measure_fapu(points),
+        "candide3",
+        "test",
+    )
+    return synthesize(inputs, faps=[3, 31], high_level=True)
+
+
+@pytest.fixture(params=["head", "candide3"])
+def build(request):
+    return head_build() if request.param == "head" else candide_build()
+
+
+def test_supported_keys_move_their_point_as_the_fap_says(build):
+    model, report = build
+    supported = [k for k in report.keys if k.supported]
+    assert supported, "at least some keys are built"
+    for key in supported:
+        assert 0.85 <= key.ratio <= 1.15, key
+        assert key.angle <= MAX_ANGLE, key
+        assert abs(key.reference) >= abs(key.requested_reference) / 3
+    # every key in the model is one the report vouches for
+    for number, keys in model.fap_targets.items():
+        vouched = {k.reference for k in report.keys if k.fap == number and k.supported}
+        assert {k.reference for k in keys} == vouched
+
+
+def test_targets_do_not_turn_triangles_or_enter_bone_or_eyes(build):
+    _, report = build
+    for key in report.keys:
+        if key.supported:
+            assert key.inverted_triangles == 0, key
+            assert key.inside_skull == 0 and key.inside_eyes == 0, key
+    for target in report.high_level:
+        assert target["inverted_triangles"] == 0 and target["inside_skull"] == 0, target
+
+
+def test_played_reference_value_moves_the_point_by_its_reference():
+    model, report = head_build()
+    rig = player.Rig(model)
+    for key in report.keys:
+        if not key.supported:
+            continue
+        values = np.zeros(68)
+        values[key.fap - 1] = key.reference
+        positions = rig.positions(values, np.zeros(4, np.int64), np.zeros(6, np.int64))
+        part, vertex = model.fdps[fapstream.FAPS[key.fap].feature_point]
+        moved = positions[rig.part_slices[part]][vertex] - model.parts[part].vertices[vertex]
+        np.testing.assert_allclose(moved, key.achieved, atol=1e-4 * model.fapu.MW0)
+
+
+def test_a_symmetric_head_gives_mirror_image_targets():
+    model, _ = head_build()
+    skin = model.skin
+    mirrored = skin.vertices * np.array([-1.0, 1.0, 1.0])
+    from scipy.spatial import cKDTree
+
+    distance, mirror = cKDTree(skin.vertices).query(mirrored)
+    assert distance.max() < 1e-3 * model.fapu.MW0, "the head is symmetric vertex for vertex"
+    for left, right in PAIRS:
+        if left not in model.fap_targets or right not in model.fap_targets:
+            continue
+        for key_l, key_r in zip(model.fap_targets[left], model.fap_targets[right], strict=True):
+            field_l = key_l.displacements[skin.name].dense(len(skin))
+            field_r = key_r.displacements[skin.name].dense(len(skin))
+            flipped = field_l[mirror] * np.array([-1.0, 1.0, 1.0])
+            assert np.abs(flipped - field_r).max() < 0.01 * model.fapu.MW0, (left, right)
+
+
+def test_rigid_parts_and_unsupported_faps_are_recorded():
+    model, report = head_build()
+    channels = {(c.fap, c.part) for c in model.rigid}
+    assert {(23, "eye_l"), (24, "eye_r"), (25, "eye_l"), (27, "eye_l")} <= channels
+    assert (3, "teeth_lower") in channels and (3, "tongue") in channels
+    assert model.head_pivot is not None
+    for number in (29, 43, 65, 68):
+        assert number in model.unsupported
+    assert model.provenance["source_sha256"] == "test"
+
+
+def test_the_model_plays_a_real_stream():
+    model, _ = head_build()
+    files = corpus_files("fap", "*/*.fap")
+    if not files:
+        pytest.skip("shared corpus not present")
+    for path in files[:4]:
+        stream = fapstream.read(path)
+        block = player.Animator(model, stream).batch()
+        assert np.isfinite(block).all() and block.shape[1] == model.n_vertices
+
+
+def test_visemes_and_expressions_come_from_the_solver():
+    model, report = candide_build()
+    assert set(model.visemes) == set(range(1, 15)) and set(model.expressions) == set(range(1, 7))
+    jaw_open = [t for t in report.high_level if t["kind"] == "viseme" and t["name"] == "aa"][0]
+    assert jaw_open["jaw_open"] > 0.1
+    aa = model.visemes[10].displacements["skin"].dense(len(model.skin))
+    chin = model.fdps["2.1"][1]
+    assert aa[chin, 1] < -0.02 * model.fapu.MW0  # aa opens the jaw
+
+
+def write_head(tmp_path, vertices=600, drop=()):
+    from afm.head import generate_head
+
+    head = generate_head(vertices=vertices)
+    parts = [
+        afm.Part(n, p.vertices, p.triangles, role=n, colors=p.colors) for n, p in head.parts.items()
+    ]
+    afm.write_mesh(parts, tmp_path / "head.obj")
+    afm.write_fdp({k: v for k, v in head.fdps.items() if k not in drop}, tmp_path / "head.fdp")
+    return tmp_path / "head.obj", tmp_path / "head.fdp"
+
+
+def test_afm_build_command_writes_model_and_report(tmp_path):
+    mesh, fdp = write_head(tmp_path)
+    result = CliRunner().invoke(
+        main,
+        [
+            "build",
+            str(mesh),
+            str(fdp),
+            "-o",
+            str(tmp_path / "face.afm"),
+            "--fap",
+            "3",
+            "--report",
+            str(tmp_path / "b.json"),
+            "--quiet",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    model = afm.load(tmp_path / "face.afm")
+    assert 3 in model.fap_targets and len(model.visemes) == 14
+    report = json.loads((tmp_path / "b.json").read_text())
+    assert report["tb_seconds"] > 0 and report["keys"][0]["fap"] == 3
+    assert "reference" in report["keys"][0] and "angle" in report["keys"][0]
+
+
+def test_afm_build_names_missing_points_and_muscles(tmp_path):
+    mesh, fdp = write_head(tmp_path, drop=("5.3",))
+    result = CliRunner().invoke(main, ["build", str(mesh), str(fdp), "-o", str(tmp_path / "f.afm")])
+    assert result.exit_code == 1
+    assert "zygomaticus_major_l needs 5.3" in result.output and "Traceback" not in result.output
+    assert not (tmp_path / "f.afm").exists()
+    result = CliRunner().invoke(
+        main,
+        [
+            "build",
+            str(mesh),
+            str(fdp),
+            "-o",
+            str(tmp_path / "f.afm"),
+            "--allow-missing",
+            "--fap",
+            "31",
+            "--low-level-only",
+            "--quiet",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert "left out zygomaticus_major_l" in result.output
+
+
+def test_afm_build_bad_options(tmp_path):
+    mesh, fdp = write_head(tmp_path)
+    result = CliRunner().invoke(main, ["build", str(mesh), str(fdp), "-o", str(tmp_path / "x.obj")])
+    assert result.exit_code == 2 and ".afm" in result.output
+    result = CliRunner().invoke(
+        main, ["build", str(tmp_path / "nope.obj"), str(fdp), "-o", str(tmp_path / "x.afm")]
+    )
+    assert result.exit_code == 1 and "nope.obj" in result.output
+
+
+def test_load_inputs_reads_the_sample_files():
+    inputs = load_inputs("samples/head.obj", "samples/head.fdp")
+    assert inputs.skin.name == "skin" and {"eye_l", "eye_r", "teeth_lower", "tongue"} <= {
+        p.role for p in inputs.parts.values()
+    }
+    assert 45 < inputs.fapu.MW0 < 55
