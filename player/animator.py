@@ -153,6 +153,10 @@ class LiveAnimator:
         self.frames_pushed = 0
         self.current = Pose(0.0, 0, self.rig.neutral.copy(), self.rig.part_slices)
 
+    def reset(self) -> None:
+        """Back to the neutral face: every FAP 0, no viseme, no expression."""
+        self._holder = fapstream.Holder()
+
     def push(self, frame=None, *, viseme=None, expression=None) -> Pose:
         holder = self._holder
         if frame is not None and hasattr(frame, "mask"):

@@ -12,7 +12,7 @@ from conftest import corpus_files
 import afm
 import fapstream
 import player
-from afm.builder.inputs import BuildInputs, load_inputs
+from afm.builder.inputs import BuildInputs, load_inputs, skin_problems
 from afm.builder.synthesis import MAX_ANGLE, synthesize
 from afm.cli import main
 
@@ -222,3 +222,29 @@ def test_load_inputs_reads_the_sample_files():
         p.role for p in inputs.parts.values()
     }
     assert 45 < inputs.fapu.MW0 < 55
+
+
+def test_skin_problems_are_reported_where_they_are():
+    skin, _, vertex_of = candide_inputs(levels=0)
+    (note,) = skin_problems(skin, vertex_of)
+    assert "pairs of triangles intersect" in note and "near FDP" in note
+    flat = afm.Part("skin", skin.vertices, np.vstack([skin.triangles, [[0, 0, 1]]]), role="skin")
+    notes = skin_problems(flat, vertex_of)
+    assert any(f"triangle {len(skin.triangles)} near FDP" in n and "degenerate" in n for n in notes)
+
+
+def test_afm_build_refuses_a_tangled_skin(tmp_path):
+    from afm.head import generate_head
+
+    head = generate_head(vertices=600)
+    skin = head.parts["skin"]
+    crumpled = skin.vertices + np.random.default_rng(1).normal(0, 8.0, skin.vertices.shape)
+    afm.write_mesh([afm.Part("skin", crumpled, skin.triangles)], tmp_path / "tangle.obj")
+    afm.write_fdp({k: v for k, v in head.fdps.items() if v[0] == "skin"}, tmp_path / "tangle.fdp")
+    out = tmp_path / "tangle.afm"
+    result = CliRunner().invoke(
+        main, ["build", str(tmp_path / "tangle.obj"), str(tmp_path / "tangle.fdp"), "-o", str(out)]
+    )
+    assert result.exit_code == 1, result.output
+    assert "tangle.obj" in result.output and "too broken to simulate" in result.output
+    assert not out.exists()

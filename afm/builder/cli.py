@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
 import click
 
@@ -61,23 +65,18 @@ def command(
         raise click.BadParameter("the model is written as .afm", param_hint="-o")
     with user_errors():
         inputs = load_inputs(mesh, fdp_file, tuple(parts))
-    total = len([n for n in FAP_ACTIONS if not faps or n in faps]) * 2 + 20
-    with click.progressbar(
-        length=total, label="building", show_pos=True, item_show_func=lambda x: x, file=None
-    ) as bar:
-
-        def progress(label: str) -> None:
-            if not quiet:
-                bar.update(1, label)
-
-        with user_errors():
-            model, build = synthesize(
-                inputs,
-                allow_missing=allow_missing,
-                faps=list(faps) or None,
-                high_level=not low_level_only,
-                progress=progress,
-            )
+    for note in inputs.notes:
+        click.echo(f"note: {note}", err=True)
+    high_level = 0 if low_level_only else 14 + 6  # visemes and expressions
+    total = len([n for n in FAP_ACTIONS if not faps or n in faps]) * 2 + high_level
+    with _progress(total, quiet) as progress, user_errors():
+        model, build = synthesize(
+            inputs,
+            allow_missing=allow_missing,
+            faps=list(faps) or None,
+            high_level=not low_level_only,
+            progress=progress,
+        )
     afm.save(model, output)
     if report:
         with atomic_output(report) as handle:
@@ -89,4 +88,31 @@ def command(
         f"{len(model.unsupported)} FAPs unsupported; TB {build.tb:.2f} s, TAFM {build.tafm:.1f} s"
     )
     for note in build.notes:
-        click.echo(f"note: {note}")
+        if note not in inputs.notes:
+            click.echo(f"note: {note}")
+
+
+@contextmanager
+def _progress(total: int, quiet: bool) -> Iterator[Callable[[str], None]]:
+    """A bar on a terminal; one line per target with the elapsed time in a log (no terminal)."""
+    if quiet:
+        yield lambda label: None
+    elif sys.stderr.isatty():
+        with click.progressbar(
+            length=total,
+            label="building",
+            show_pos=True,
+            item_show_func=lambda x: x,
+            file=sys.stderr,
+        ) as bar:
+            yield lambda label: bar.update(1, label)
+    else:
+        start, done = time.perf_counter(), 0
+
+        def line(label: str) -> None:
+            nonlocal done
+            done += 1
+            elapsed = time.perf_counter() - start
+            click.echo(f"[{done}/{total} {elapsed:7.1f} s] {label}", err=True)
+
+        yield line

@@ -91,6 +91,8 @@ def load_inputs(
         raise FDPError("feature point 2.1 (the chin) is needed: it marks the skin", str(fdp_path))
     parts, fdps, notes = _split_skin(parts, resolved.fdps)
     _assign_roles(parts, fdps)
+    skin = next(p for p in parts.values() if p.role == "skin")
+    notes += skin_problems(skin, {n: i for n, (p, i) in fdps.items() if p == skin.name}, mesh_path)
     if fapu is None:
         if fdp_file.fapu:
             fapu = Fapu.from_dict(fdp_file.fapu)
@@ -101,6 +103,76 @@ def load_inputs(
     return BuildInputs(
         parts, fdps, fapu, str(mesh_path), _hash(mesh, extra_parts), notes + mesh.notes
     )
+
+
+# More than this share of the skin's triangles in trouble is not a mesh to simulate.
+_TOO_BROKEN = 0.2
+
+
+def skin_problems(
+    skin: Part, fdp_vertices: dict[str, int], path: str | os.PathLike = ""
+) -> list[str]:
+    """Degenerate and self-intersecting triangles of the skin, as notes that say where they are.
+
+    Real meshes have a few (CANDIDE-3 folds at the jaw line): the simulation runs on them as they
+    are, and the notes go into the build report. A skin with more than a fifth of its
+    triangles degenerate or intersecting (a tangle, not a face) is refused with a MeshError.
+    """
+    from afm.head.checks import self_intersections
+
+    welded = skin.welded
+    vertices, triangles = welded.vertices.astype(np.float64), welded.triangles
+    a, b, c = (vertices[triangles[:, k]] for k in range(3))
+    area = 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    degenerate = np.flatnonzero(area <= 1e-9 * max(float(np.median(area)), 1e-300))
+    crossing = self_intersections(vertices, triangles)
+    on_welded = {n: int(welded.representative[i]) for n, i in fdp_vertices.items()}
+    where = _near_feature_points(vertices, triangles, on_welded)
+    notes = []
+    if len(degenerate):
+        notes.append(
+            f"skin: {len(degenerate)} degenerate (zero-area) triangles, e.g. "
+            f"{_listing(degenerate[:, None], where)}; they carry no springs"
+        )
+    if len(crossing):
+        notes.append(
+            f"skin: {len(crossing)} pairs of triangles intersect, e.g. {_listing(crossing, where)}; "
+            "the simulation takes them as they are"
+        )
+    involved = len(np.union1d(degenerate, crossing.ravel()))
+    if involved > _TOO_BROKEN * len(triangles):
+        raise MeshError(
+            f"the skin is too broken to simulate: {involved} of its {len(triangles)} triangles "
+            f"are degenerate or intersect others ({'; '.join(notes)})",
+            str(path),
+        )
+    return notes
+
+
+def _near_feature_points(vertices, triangles, fdp_vertices: dict[str, int]):
+    """For each triangle, the name of the nearest feature point (to say where a problem is)."""
+    if not fdp_vertices:
+        return lambda t: ""
+    names = list(fdp_vertices)
+    points = vertices[[fdp_vertices[n] for n in names]]
+    centres = vertices[triangles].mean(axis=1)
+
+    def near(t: int) -> str:
+        return names[int(np.argmin(np.linalg.norm(points - centres[t], axis=1)))]
+
+    return near
+
+
+def _listing(rows: np.ndarray, near, shown: int = 3) -> str:
+    """'triangles 120/158 near FDP 5.1, ...' for the first few rows of triangle indices."""
+    items = [
+        "triangle"
+        + ("s " if len(r) > 1 else " ")
+        + "/".join(str(int(t)) for t in r)
+        + f" near FDP {near(int(r[0]))}"
+        for r in rows[:shown]
+    ]
+    return ", ".join(items) + (", ..." if len(rows) > shown else "")
 
 
 def _hash(mesh: ImportedMesh, extra_parts) -> str:

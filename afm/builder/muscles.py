@@ -171,9 +171,21 @@ class LinearMuscle:
         return self.nodes, contraction * self.weights[:, None] * towards / np.maximum(length, 1e-12)
 
 
+#: Within this fraction of its semi-minor axis from the epicentre a sphincter's pull fades to zero.
+SPHINCTER_CORE = 0.5
+
+
 @dataclass
 class SphincterMuscle:
-    """An elliptic sphincter (equation 1) pulling towards its epicentre in the x-y plane."""
+    """An elliptic sphincter (equation 1) pulling towards its epicentre in the x-y plane.
+
+    The pull has the muscle's full strength down to `SPHINCTER_CORE` of the semi-minor axis from
+    the epicentre and falls linearly to zero at it: ring fibres drawn nearly shut can shorten no
+    further (a muscle's force falls far below its rest length). A constant pull would turn about
+    at the epicentre, a force field with a kink there in which the equilibrium solver, whose
+    matrix does not hold the muscles' own derivatives, chatters instead of converging (the
+    eyelids' sphincter did: nodes behind the lids lie a few millimetres from the pupil).
+    """
 
     name: str
     epicentre: np.ndarray
@@ -186,7 +198,8 @@ class SphincterMuscle:
         towards = self.epicentre - positions[self.nodes]
         towards[:, 2] = 0.0
         length = np.linalg.norm(towards, axis=1, keepdims=True)
-        return self.nodes, contraction * self.weights[:, None] * towards / np.maximum(length, 1e-12)
+        core = SPHINCTER_CORE * self.semi_minor
+        return self.nodes, contraction * self.weights[:, None] * towards / np.maximum(length, core)
 
 
 @dataclass

@@ -429,7 +429,9 @@ def _high_level(synth, table: dict[int, Configuration], what: str, report, say, 
         # A configuration that folds the skin or enters bone on this mesh is played at half
         # strength (and again), never taken as it is.
         strength = 1.0
-        for _ in range(3):
+        for attempt in range(3):
+            if attempt:
+                strength *= 0.5
             muscles_now = {m: c * strength for m, c in muscles.items()}
             jaw = (
                 {"open": configuration.jaw_open * strength}
@@ -439,8 +441,7 @@ def _high_level(synth, table: dict[int, Configuration], what: str, report, say, 
             field_ = synth.solve(muscles_now, jaw)
             checks = _checks(synth, field_, jaw)
             if not any(checks.values()):
-                break
-            strength *= 0.5
+                break  # (after the third try the report shows what is still wrong)
         muscles = muscles_now
         out[number] = MorphTarget(
             {synth.anatomy.skin.name: Displacement.from_dense(field_, threshold)}
