@@ -17,10 +17,8 @@ python samples/make_streams.py
 # The small hand-made stream of the README's first command.
 python samples/make_demo.py
 
-# The face model. `afm build` (the physics, afm/builder/) is still being written: this step runs
-# only once the command exists, and is skipped with a message until then.
-if afm build --help >/dev/null 2>&1; then
-    afm build samples/head.obj samples/head.fdp -o samples/face.afm
-else
-    echo "skipped samples/face.afm: 'afm build' is not available yet"
-fi
+# The face model, out of the simulation (tens of minutes on two cores), its build report, and the
+# pictures in docs/: a frame of it, and a contact sheet of every target.
+afm build samples/head.obj samples/head.fdp -o samples/face.afm --report docs/face-build.json
+afm snapshot samples/face.afm -o docs/frame.png --viseme aa --expression joy=40 --camera three_quarter_left
+python samples/make_contact_sheet.py samples/face.afm docs/face-build.json docs/

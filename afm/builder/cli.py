@@ -68,7 +68,10 @@ def command(
     for note in inputs.notes:
         click.echo(f"note: {note}", err=True)
     high_level = 0 if low_level_only else 14 + 6  # visemes and expressions
-    total = len([n for n in FAP_ACTIONS if not faps or n in faps]) * 2 + high_level
+    directions = [
+        1 + (a.negative is not None) for n, a in FAP_ACTIONS.items() if not faps or n in faps
+    ]
+    total = sum(directions) + high_level
     with _progress(total, quiet) as progress, user_errors():
         model, build = synthesize(
             inputs,

@@ -403,7 +403,8 @@ def _attempt_key(synth: Synthesizer, number, sign, requested, actuators, vertex,
         return report, None
     if angle > MAX_ANGLE:
         report.reason = (
-            f"the anatomy moves {fap.feature_point} {angle:.0f} degrees off the FAP's direction"
+            f"the anatomy moves feature point {fap.feature_point} {angle:.0f} degrees "
+            "off the FAP's direction"
         )
         return report, None
     if reference < MIN_SHARE * requested:

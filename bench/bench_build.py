@@ -1,0 +1,73 @@
+"""The whole build, TB and TAFM, beside the paper's Table 4.
+
+    python bench/bench_build.py [--vertices 500 900 2200]
+
+Builds an AFM of the project's head at about 500, 900 and 2,200 skin vertices (the paper's kevin
+498 v, joakim 909 v and beta 2197 v) and prints TB (the anatomical model) and TAFM (every target)
+beside the paper's figures (AthlonXP 2.14 GHz), with the ratios, and how many keys were built.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from _common import print_table
+
+from afm.builder.inputs import BuildInputs
+from afm.builder.synthesis import synthesize
+from afm.fapu import measure_fapu
+from afm.head import generate_head
+from afm.model import Part
+
+PAPER = {
+    500: ("kevin", 498, 1.200, 13.314),
+    900: ("joakim", 909, 2.344, 32.376),
+    2200: ("beta", 2197, 6.250, 40.250),
+}
+
+
+def head_inputs(vertices: int) -> BuildInputs:
+    head = generate_head(vertices=vertices)
+    parts = {
+        n: Part(n, p.vertices, p.triangles, role=n, colors=p.colors) for n, p in head.parts.items()
+    }
+    points = {n: parts[p].vertices[i].astype(float) for n, (p, i) in head.fdps.items()}
+    return BuildInputs(parts, dict(head.fdps), measure_fapu(points), f"head {vertices}", "bench")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--vertices", type=int, nargs="*", default=[500, 900, 2200])
+    args = parser.parse_args()
+    rows = []
+    # A first anatomy warms up imports and caches, so that TB measures the work, not the start-up.
+    head_inputs(min(args.vertices)).anatomy()
+    for vertices in args.vertices:
+        inputs = head_inputs(vertices)
+        model, report = synthesize(inputs)
+        name, paper_vertices, paper_tb, paper_tafm = PAPER.get(
+            vertices, ("-", 0, float("nan"), float("nan"))
+        )
+        keys = sum(k.supported for k in report.keys)
+        rows.append(
+            (
+                f"{len(inputs.skin)} v ({name} {paper_vertices} v)",
+                f"{report.tb:.2f}",
+                f"{paper_tb:.2f}",
+                f"{paper_tb / report.tb:.1f}x",
+                f"{report.tafm:.1f}",
+                f"{paper_tafm:.1f}",
+                f"{paper_tafm / report.tafm:.2f}x",
+                f"{keys} keys, {len(model.fap_targets)} FAPs + 20",
+            )
+        )
+    print_table(
+        "afm build: TB and TAFM beside the paper's Table 4",
+        ("mesh", "TB s", "paper TB", "TB x", "TAFM s", "paper TAFM", "TAFM x", "targets"),
+        rows,
+    )
+    print("  target: at least 10x faster than the paper at the same vertex counts")
+
+
+if __name__ == "__main__":
+    main()
