@@ -86,9 +86,15 @@ def test_no_skin_node_ends_inside_the_skull_or_an_eyeball():
 
 def test_the_eyelid_closes_over_the_eyeball():
     anatomy, vertex_of = head_anatomy()
-    d = displacement(anatomy, anatomy.solve({"orbicularis_oculi_l": 1.0}))
-    assert d[vertex_of["3.1"], 1] < 0  # upper lid down
-    assert d[vertex_of["3.3"], 1] > 0  # lower lid up
+    moved = {}
+    for contraction in (0.35, 1.0):
+        d = displacement(anatomy, anatomy.solve({"orbicularis_oculi_l": contraction}))
+        # the sphincter's pull fades at its epicentre, so the solve settles instead of chattering
+        assert anatomy.last_stats.converged, contraction
+        assert d[vertex_of["3.1"], 1] < 0  # upper lid down
+        assert d[vertex_of["3.3"], 1] > 0  # lower lid up
+        moved[contraction] = -d[vertex_of["3.1"], 1]
+    assert moved[1.0] > moved[0.35] > 0.05 * anatomy.fapu.IRISD0  # more contraction, more closing
 
 
 @pytest.mark.parametrize("muscle", ["frontalis_major_l", "orbicularis_oris", "risorius_r"])

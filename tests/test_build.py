@@ -248,3 +248,11 @@ def test_afm_build_refuses_a_tangled_skin(tmp_path):
     assert result.exit_code == 1, result.output
     assert "tangle.obj" in result.output and "too broken to simulate" in result.output
     assert not out.exists()
+
+
+def test_the_upper_eyelid_closes_for_a_blink():
+    model, report = head_build()
+    (key,) = [k for k in report.keys if k.fap == 19 and k.sign > 0]
+    assert key.supported, key.reason
+    assert key.reference >= 0.5 * key.requested_reference  # at least half of 700 IRISD units
+    assert any(k.reference > 0 for k in model.fap_targets[19])
