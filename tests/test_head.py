@@ -18,6 +18,7 @@ import pytest
 from afm.head import Head, HeadPart, generate_head
 from afm.head import checks as ck
 from afm.head import fdps as fdp_table
+from afm.raycast import ray_triangle
 
 RESOLUTIONS = [500, 2000, 10000]
 PARTS = ["skin", "eye_l", "eye_r", "teeth_upper", "teeth_lower", "tongue"]
@@ -147,19 +148,8 @@ def test_parts_do_not_intersect_skin_or_each_other(head: Head):
 
 
 def _ray_hits(V, F, origin, direction):
-    """Number of skin triangles crossed by the ray (Moller-Trumbore, all triangles)."""
-    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
-    d = np.broadcast_to(direction, a.shape)
-    e1, e2 = b - a, c - a
-    h = np.cross(d, e2)
-    det = np.einsum("ij,ij->i", e1, h)
-    ok = np.abs(det) > 1e-12
-    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-    s = origin - a
-    u = np.einsum("ij,ij->i", s, h) * inv
-    q = np.cross(s, e1)
-    v = np.einsum("ij,ij->i", d, q) * inv
-    t = np.einsum("ij,ij->i", e2, q) * inv
+    """Number of skin triangles crossed by the ray."""
+    ok, u, v, t = ray_triangle(origin, direction, V[F[:, 0]], V[F[:, 1]], V[F[:, 2]])
     return int(np.sum(ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)))
 
 

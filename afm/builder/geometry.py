@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from afm.raycast import ray_triangle
+
 
 def vertex_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """(V,) area each vertex stands for: a third of the area of every triangle around it."""
@@ -30,20 +32,11 @@ def ray_triangle_distances(
     Moller-Trumbore over every (ray, triangle) pair: meant for small meshes such as the jaw.
     """
     a, b, c = (vertices[triangles[:, k]] for k in range(3))
-    e1, e2 = b - a, c - a
     out = np.full(len(origins), np.inf)
     for start in range(0, len(origins), 512):
         o = origins[start : start + 512, None, :]
         d = directions[start : start + 512, None, :]
-        p = np.cross(d, e2[None])
-        det = np.einsum("rtk,tk->rt", p, e1)
-        ok = np.abs(det) > 1e-12
-        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        s = o - a[None]
-        u = np.einsum("rtk,rtk->rt", s, p) * inv
-        q = np.cross(s, e1[None])
-        v = np.einsum("rtk,rtk->rt", d, q) * inv
-        t = np.einsum("tk,rtk->rt", e2, q) * inv
+        ok, u, v, t = ray_triangle(o, d, a[None], b[None], c[None])
         hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
         out[start : start + 512] = np.where(hit, t, np.inf).min(axis=1)
     return out

@@ -13,6 +13,8 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from afm.raycast import ray_triangle
+
 
 def _undirected(F: np.ndarray):
     e = np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
@@ -154,19 +156,8 @@ def quality_report(V: np.ndarray, F: np.ndarray) -> dict:
 
 
 def _seg_tri(p, q, a, b, c, eps=1e-10):
-    """Does segment p-q meet the closed triangle abc (transversally)? Vectorised Moller-Trumbore."""
-    d = q - p
-    e1, e2 = b - a, c - a
-    h = np.cross(d, e2)
-    det = np.einsum("ij,ij->i", e1, h)
-    scale = np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1) * np.linalg.norm(d, axis=1)
-    ok = np.abs(det) > 1e-12 * scale
-    inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-    s = p - a
-    u = np.einsum("ij,ij->i", s, h) * inv
-    qv = np.cross(s, e1)
-    v = np.einsum("ij,ij->i", d, qv) * inv
-    t = np.einsum("ij,ij->i", e2, qv) * inv
+    """Does segment p-q meet the closed triangle abc (transversally)? Rows are pairs."""
+    ok, u, v, t = ray_triangle(p, q - p, a, b, c)
     return ok & (u >= -eps) & (v >= -eps) & (u + v <= 1.0 + eps) & (t >= -eps) & (t <= 1.0 + eps)
 
 
