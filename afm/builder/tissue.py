@@ -187,7 +187,7 @@ def connect(
 @dataclass
 class Tetrahedra:
     """Volume elements: each prism split into three tetrahedra, ``nodes`` (K, 4), with signed rest
-    volumes and a bulk modulus each. Lee, Terzopoulos and Waters add such volume forces to their
+    volumes and a bulk modulus each (see `_split_orders` for the split). Lee, Terzopoulos and Waters add such volume forces to their
     springs for the near incompressibility of tissue; here they also keep a prism from folding
     through itself, which springs alone allow."""
 
@@ -198,19 +198,50 @@ class Tetrahedra:
 
 def tetrahedra(layers: NodeLayers, tied_to_bone: np.ndarray, params: LayerParams) -> Tetrahedra:
     w = layers.n_columns
-    tri = layers.triangles
-    blocks = []
+    tri, weight = _split_orders(layers.surface, layers.triangles)
+    blocks, moduli = [], []
     for gap in (EPIDERMIS, DERMIS, HYPODERMIS):
-        keep = tri if gap < HYPODERMIS else tri[tied_to_bone[tri].all(axis=1)]
-        top, bottom = gap * w + keep, (gap + 1) * w + keep
+        kept = slice(None) if gap < HYPODERMIS else tied_to_bone[tri].all(axis=1)
+        top, bottom = gap * w + tri[kept], (gap + 1) * w + tri[kept]
         a, b, c = top.T
         d, e, f = bottom.T
-        blocks += [np.column_stack(q) for q in ((a, b, c, d), (b, c, d, e), (c, d, e, f))]
+        for q in ((a, b, c, d), (b, c, d, e), (c, d, e, f)):
+            blocks.append(np.column_stack(q))
+            moduli.append(params.bulk_modulus * weight[kept])
     nodes = np.concatenate(blocks)
+    modulus = np.concatenate(moduli)
     rest = signed_volumes(layers.positions, nodes)
     typical = float(np.median(np.abs(rest)))
     keep = np.abs(rest) > 1e-6 * typical
-    return Tetrahedra(nodes[keep], rest[keep], np.full(int(keep.sum()), params.bulk_modulus))
+    return Tetrahedra(nodes[keep], rest[keep], modulus[keep])
+
+
+def _split_orders(surface: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each triangle's corners in the order that splits its prism, and a weight per split.
+
+    A prism's three tetrahedra depend on which corner comes first and which next, so the order
+    comes from the geometry, not from the file: corners sorted by (|x - mid-plane|, y, z). A face
+    symmetric about x = mid-plane then gets mirror-image tetrahedra on its two sides (an order
+    from the file would make the left and right halves of the tissue differ in stiffness, and
+    every left and right target with them). Where two corners are each other's mirror image (a
+    triangle across the mid-plane) either order breaks the symmetry: such a prism gets both
+    splits at half weight.
+    """
+    lo, hi = surface.min(axis=0), surface.max(axis=0)
+    quantum = 1e-6 * max(float(np.linalg.norm(hi - lo)), 1e-30)
+    keys = np.column_stack([np.abs(surface[:, 0] - (lo[0] + hi[0]) / 2), surface[:, 1:]])
+    _, rank = np.unique(np.round(keys / quantum).astype(np.int64), axis=0, return_inverse=True)
+    rank = rank.reshape(-1)
+    order = np.argsort(rank[triangles], axis=1, kind="stable")
+    ordered = np.take_along_axis(triangles, order, axis=1)
+    ranks = rank[ordered]
+    tied = (ranks[:, 0] == ranks[:, 1]) | (ranks[:, 1] == ranks[:, 2])
+    weight = np.where(tied, 0.5, 1.0)
+    swapped = ordered[tied].copy()
+    first = ranks[tied, 0] == ranks[tied, 1]
+    swapped[first] = swapped[first][:, [1, 0, 2]]
+    swapped[~first] = swapped[~first][:, [0, 2, 1]]
+    return np.concatenate([ordered, swapped]), np.concatenate([weight, weight[tied]])
 
 
 def signed_volumes(x: np.ndarray, nodes: np.ndarray) -> np.ndarray:
