@@ -59,3 +59,40 @@ def test_the_sample_plays_the_sample_speech_and_real_streams(sample):
     for stream in streams:
         block = player.Animator(model, stream).batch()
         assert np.isfinite(block).all() and block.shape == (len(stream), model.n_vertices, 3)
+
+
+def _mirror_pairs() -> list[tuple[int, int]]:
+    """(left, right) FAP numbers whose names differ only in the side (l/r, lm/rm)."""
+    import re
+
+    def sideless(name: str) -> str:
+        return re.sub(r"(^|_)([lr])(m?)(_|$)", r"\1X\3\4", name)
+
+    return [
+        (n, n + 1)
+        for n in range(3, 68)
+        if sideless(fapstream.FAPS[n].name) == sideless(fapstream.FAPS[n + 1].name)
+        and sideless(fapstream.FAPS[n].name) != fapstream.FAPS[n].name
+    ]
+
+
+def test_the_symmetric_sample_head_has_mirror_image_targets(sample):
+    from scipy.spatial import cKDTree
+
+    model, _ = sample
+    skin = model.skin
+    distance, mirror = cKDTree(skin.vertices).query(skin.vertices * np.array([-1.0, 1.0, 1.0]))
+    assert distance.max() < 1e-3 * model.fapu.MW0, "the sample head is symmetric"
+    pairs = _mirror_pairs()
+    assert (8, 9) in pairs and (19, 20) in pairs and (61, 62) in pairs
+    compared = 0
+    for left, right in pairs:
+        keys_l, keys_r = model.fap_targets.get(left, []), model.fap_targets.get(right, [])
+        assert [np.sign(k.reference) for k in keys_l] == [np.sign(k.reference) for k in keys_r]
+        for key_l, key_r in zip(keys_l, keys_r, strict=True):
+            field_l = key_l.displacements[skin.name].dense(len(skin))
+            field_r = key_r.displacements[skin.name].dense(len(skin))
+            flipped = field_l[mirror] * np.array([-1.0, 1.0, 1.0])
+            assert np.abs(flipped - field_r).max() < 0.01 * model.fapu.MW0, (left, right)
+            compared += 1
+    assert compared >= 20
