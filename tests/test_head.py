@@ -10,10 +10,10 @@ from __future__ import annotations
 import csv
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import SHARED
 
 from afm.head import Head, HeadPart, generate_head
 from afm.head import checks as ck
@@ -22,7 +22,7 @@ from afm.raycast import ray_triangle
 
 RESOLUTIONS = [500, 2000, 10000]
 PARTS = ["skin", "eye_l", "eye_r", "teeth_upper", "teeth_lower", "tongue"]
-FDPS_TSV = Path("/work/shared/mpeg4/fdps.tsv")
+FDPS_TSV = SHARED / "mpeg4" / "fdps.tsv"
 
 
 @pytest.fixture(scope="module", params=RESOLUTIONS, ids=lambda n: f"v{n}")
