@@ -226,11 +226,17 @@ def test_load_inputs_reads_the_sample_files():
 
 def test_skin_problems_are_reported_where_they_are():
     skin, _, vertex_of = candide_inputs(levels=0)
-    (note,) = skin_problems(skin, vertex_of)
+    problems = skin_problems(skin, vertex_of)
+    (note,) = problems.notes
     assert "pairs of triangles intersect" in note and "near FDP" in note
+    assert 0 < len(problems.triangles) < len(skin.triangles) / 5
     flat = afm.Part("skin", skin.vertices, np.vstack([skin.triangles, [[0, 0, 1]]]), role="skin")
-    notes = skin_problems(flat, vertex_of)
-    assert any(f"triangle {len(skin.triangles)} near FDP" in n and "degenerate" in n for n in notes)
+    problems = skin_problems(flat, vertex_of)
+    assert any(
+        f"triangle {len(skin.triangles)} near FDP" in n and "degenerate" in n
+        for n in problems.notes
+    )
+    assert len(skin.triangles) in problems.triangles
 
 
 def test_afm_build_refuses_a_tangled_skin(tmp_path):

@@ -116,6 +116,10 @@ def _progress(total: int, quiet: bool) -> Iterator[Callable[[str], None]]:
             nonlocal done
             done += 1
             elapsed = time.perf_counter() - start
-            click.echo(f"[{done}/{total} {elapsed:7.1f} s] {label}", err=True)
+            left = elapsed / (done - 1) * (total - done + 1) if done > 1 else None
+            eta = ""
+            if left is not None:
+                eta = f", {left:.0f} s left" if left < 90 else f", {left / 60:.0f} min left"
+            click.echo(f"[{done}/{total} {elapsed:7.1f} s{eta}] {label}", err=True)
 
         yield line

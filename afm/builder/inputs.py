@@ -43,6 +43,8 @@ class BuildInputs:
     source: str
     sha256: str
     notes: list[str] = field(default_factory=list)
+    #: Skin triangles degenerate or intersecting others at rest (see `skin_problems`).
+    broken_triangles: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
 
     @property
     def skin(self) -> Part:
@@ -92,7 +94,10 @@ def load_inputs(
     parts, fdps, notes = _split_skin(parts, resolved.fdps)
     _assign_roles(parts, fdps)
     skin = next(p for p in parts.values() if p.role == "skin")
-    notes += skin_problems(skin, {n: i for n, (p, i) in fdps.items() if p == skin.name}, mesh_path)
+    problems = skin_problems(
+        skin, {n: i for n, (p, i) in fdps.items() if p == skin.name}, mesh_path
+    )
+    notes += problems.notes
     if fapu is None:
         if fdp_file.fapu:
             fapu = Fapu.from_dict(fdp_file.fapu)
@@ -101,7 +106,13 @@ def load_inputs(
             positions = {n: parts[p].vertices[i].astype(np.float64) for n, (p, i) in fdps.items()}
             fapu = measure_fapu(positions)
     return BuildInputs(
-        parts, fdps, fapu, str(mesh_path), _hash(mesh, extra_parts), notes + mesh.notes
+        parts,
+        fdps,
+        fapu,
+        str(mesh_path),
+        _hash(mesh, extra_parts),
+        notes + mesh.notes,
+        problems.triangles,
     )
 
 
@@ -109,13 +120,22 @@ def load_inputs(
 _TOO_BROKEN = 0.2
 
 
+@dataclass
+class SkinProblems:
+    """What is wrong with a skin at rest: notes that say where, and the triangles concerned."""
+
+    notes: list[str]
+    triangles: np.ndarray
+
+
 def skin_problems(
     skin: Part, fdp_vertices: dict[str, int], path: str | os.PathLike = ""
-) -> list[str]:
-    """Degenerate and self-intersecting triangles of the skin, as notes that say where they are.
+) -> SkinProblems:
+    """Degenerate and self-intersecting triangles of the skin, with notes that say where they are.
 
-    Real meshes have a few (CANDIDE-3 folds at the jaw line): the simulation runs on them as they
-    are, and the notes go into the build report. A skin with more than a fifth of its
+    Real meshes have a few (CANDIDE-3 folds at the eye corners): the simulation runs on them as
+    they are, the notes go into the build report, and the targets' check for triangles turned
+    inside out passes over them (a folded triangle has no orientation to lose). A skin with more than a fifth of its
     triangles degenerate or intersecting (a tangle, not a face) is refused with a MeshError.
     """
     from afm.head.checks import self_intersections
@@ -139,14 +159,14 @@ def skin_problems(
             f"skin: {len(crossing)} pairs of triangles intersect, e.g. {_listing(crossing, where)}; "
             "the simulation takes them as they are"
         )
-    involved = len(np.union1d(degenerate, crossing.ravel()))
-    if involved > _TOO_BROKEN * len(triangles):
+    involved = np.union1d(degenerate, crossing.ravel()).astype(np.int64)
+    if len(involved) > _TOO_BROKEN * len(triangles):
         raise MeshError(
-            f"the skin is too broken to simulate: {involved} of its {len(triangles)} triangles "
-            f"are degenerate or intersect others ({'; '.join(notes)})",
+            f"the skin is too broken to simulate: {len(involved)} of its {len(triangles)} "
+            f"triangles are degenerate or intersect others ({'; '.join(notes)})",
             str(path),
         )
-    return notes
+    return SkinProblems(notes, involved)
 
 
 def _near_feature_points(vertices, triangles, fdp_vertices: dict[str, int]):

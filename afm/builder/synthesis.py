@@ -108,8 +108,12 @@ class BuildReport:
 class Synthesizer:
     """Fits and solves targets on one anatomy; keeps the linearised responses it has computed."""
 
-    def __init__(self, anatomy: Anatomy) -> None:
+    def __init__(self, anatomy: Anatomy, broken_triangles: np.ndarray | None = None) -> None:
         self.anatomy = anatomy
+        # Triangles folded or degenerate at rest: the inversion check passes over them.
+        self.broken_triangles = (
+            np.zeros(0, np.int64) if broken_triangles is None else broken_triangles
+        )
         self._responses: dict[str, np.ndarray] = {}
 
     # -- actuators -------------------------------------------------------------------------------
@@ -247,7 +251,7 @@ def synthesize(
     report.notes += list(inputs.notes)
     for muscle, points in anatomy.skipped_muscles.items():
         report.notes.append(f"left out {muscle}: needs {', '.join(points)}")
-    synth = Synthesizer(anatomy)
+    synth = Synthesizer(anatomy, inputs.broken_triangles)
     skin = inputs.skin
     fdps = inputs.fdps
     mw = anatomy.fapu.MW0
@@ -332,6 +336,7 @@ def _checks(synth: Synthesizer, field_: np.ndarray, jaw: dict) -> dict:
     # A sliver of next to no area has no orientation to lose (meshes made by others have some).
     area = np.linalg.norm(before, axis=1)
     real = area > 1e-2 * np.median(area)
+    real[synth.broken_triangles] = False
     tolerance = 1e-3 * a.fapu.MW0
     return {
         "inverted_triangles": int((((before * after).sum(axis=1) < 0) & real).sum()),
