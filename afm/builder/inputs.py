@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -200,7 +201,7 @@ def _hash(mesh: ImportedMesh, extra_parts) -> str:
 
     digest = hashlib.sha256(mesh.sha256.encode())
     for extra in extra_parts:
-        digest.update(open(extra, "rb").read())  # noqa: SIM115 (read once, closed by gc)
+        digest.update(Path(extra).read_bytes())
     return digest.hexdigest()
 
 

@@ -118,7 +118,8 @@ class Synthesizer:
 
     # -- actuators -------------------------------------------------------------------------------
 
-    def _pose(self, jaw: dict[str, float]) -> JawPose:
+    def pose(self, jaw: dict[str, float]) -> JawPose:
+        """The jaw pose of a key's jaw amounts (radians; thrust and shift in fractions of MW0)."""
         mw = self.anatomy.fapu.MW0
         return JawPose(
             open=jaw.get("open", 0.0),
@@ -133,7 +134,7 @@ class Synthesizer:
             if actuator.startswith("jaw:"):
                 dof = actuator[4:]
                 probe = JAW_PROBE[dof]
-                nodes = a.linear_response({}, self._pose({dof: probe}))
+                nodes = a.linear_response({}, self.pose({dof: probe}))
                 nodes = nodes / probe
             else:
                 nodes = a.linear_response({actuator: 1.0}, JawPose())
@@ -147,7 +148,7 @@ class Synthesizer:
     ) -> np.ndarray:
         """(V, 3) skin displacement at the equilibrium of a configuration."""
         a = self.anatomy
-        moved = a.solve({m: c for m, c in muscles.items() if c}, self._pose(jaw), start=start)
+        moved = a.solve({m: c for m, c in muscles.items() if c}, self.pose(jaw), start=start)
         return moved - a.skin.vertices
 
     # -- fitting a key ---------------------------------------------------------------------------
@@ -292,7 +293,7 @@ def synthesize(
     expressions = (
         _high_level(synth, EXPRESSIONS, "expression", report, say, threshold) if high_level else {}
     )
-    rigid, head_pivot = _rigid_channels(inputs, anatomy, jaw_keys, report)
+    rigid, head_pivot = _rigid_channels(synth, inputs, jaw_keys, report)
     report.tafm = time.perf_counter() - start - report.tb
 
     model = AnimatableFaceModel(
@@ -340,7 +341,7 @@ def _checks(synth: Synthesizer, field_: np.ndarray, jaw: dict) -> dict:
     tolerance = 1e-3 * a.fapu.MW0
     return {
         "inverted_triangles": int((((before * after).sum(axis=1) < 0) & real).sum()),
-        "inside_skull": int(len(a.inside_skull(a.last_nodes, tolerance, synth._pose(jaw)))),
+        "inside_skull": int(len(a.inside_skull(a.last_nodes, tolerance, synth.pose(jaw)))),
         "inside_eyes": int(len(a.inside_eyes(a.last_nodes, tolerance))),
     }
 
@@ -469,36 +470,25 @@ def _high_level(synth, table: dict[int, Configuration], what: str, report, say, 
     return out
 
 
-def _rigid_channels(inputs: BuildInputs, anatomy: Anatomy, jaw_keys: dict, report: BuildReport):
+def _rigid_channels(synth: Synthesizer, inputs: BuildInputs, jaw_keys: dict, report: BuildReport):
     """Eyeballs turn about their centres; lower teeth and tongue ride on the jaw; the head turns."""
     from afm.builder.geometry import fit_sphere
 
+    anatomy = synth.anatomy
     channels: list[RigidChannel] = []
     fapu = anatomy.fapu
     for part in inputs.parts.values():
         if part.role in ("eye_l", "eye_r"):
-            centre, radius = fit_sphere(part.vertices)
-            left = part.role == "eye_l"
+            centre, _ = fit_sphere(part.vertices)
+            side = 0 if part.role == "eye_l" else 1  # the right eye's FAP follows the left's
             channels += [
                 RigidChannel(
-                    23 if left else 24,
-                    part.name,
-                    "rotate",
-                    (0, 1, 0),
-                    fapstream.ANGLE_UNIT,
-                    tuple(centre),
+                    23 + side, part.name, "rotate", (0, 1, 0), fapstream.ANGLE_UNIT, tuple(centre)
                 ),
                 RigidChannel(
-                    25 if left else 26,
-                    part.name,
-                    "rotate",
-                    (1, 0, 0),
-                    fapstream.ANGLE_UNIT,
-                    tuple(centre),
+                    25 + side, part.name, "rotate", (1, 0, 0), fapstream.ANGLE_UNIT, tuple(centre)
                 ),
-                RigidChannel(
-                    27 if left else 28, part.name, "translate", (0, 0, 1), fapu.ES0 / 1024.0
-                ),
+                RigidChannel(27 + side, part.name, "translate", (0, 0, 1), fapu.ES0 / 1024.0),
             ]
     jaw = anatomy.jaw
     riders = [p for p in inputs.parts.values() if p.role in ("teeth_lower", "tongue")]
@@ -507,7 +497,7 @@ def _rigid_channels(inputs: BuildInputs, anatomy: Anatomy, jaw_keys: dict, repor
             reference = abs(key.reference)
             if not reference:
                 continue
-            pose = Synthesizer(anatomy)._pose(key.jaw)
+            pose = synth.pose(key.jaw)
             rotation, translation = jaw.transform(pose)
             for part in riders:
                 if pose.open:
