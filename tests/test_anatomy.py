@@ -21,7 +21,7 @@ def test_lattice_at_rest_is_in_equilibrium(face):
     anatomy, _ = face
     x = anatomy.layers.positions
     springs, tets = anatomy.springs, anatomy.tets
-    forces, _ = spring_forces(
+    forces, _, _ = spring_forces(
         x, springs.pairs, springs.rest, springs.stiffness, anatomy.params.layers, False
     )
     volume, energy, _ = volume_terms(x, tets.nodes, tets.rest, tets.modulus, False)

@@ -23,7 +23,6 @@ from afm.builder.solver import (
     DynamicSystem,
     SolveStats,
     equilibrium,
-    internal_forces,
 )
 from afm.builder.tissue import (
     DERMIS,
@@ -174,16 +173,9 @@ class Anatomy:
         constraints = self.constraints
         if not jaw.is_rest:
             x, constraints = self._move_jaw(x, jaw)
-        active = [
-            (self.muscles[name], c * self.calibration(name)) for name, c in contractions.items()
-        ]
-
-        def external(positions: np.ndarray) -> np.ndarray:
-            out = np.zeros_like(positions)
-            for muscle, contraction in active:
-                nodes, forces = muscle.forces(positions, contraction)
-                np.add.at(out, nodes, forces)
-            return out
+        load = M.MuscleLoad(
+            [(self.muscles[name], c * self.calibration(name)) for name, c in contractions.items()]
+        )
 
         # Large moves are taken in increments, each starting from the last (load continuation):
         # Newton's method converges from near, not from far. An increment that fails is halved
@@ -203,7 +195,7 @@ class Anatomy:
                 self.springs,
                 self.tets,
                 self.params.layers,
-                external,
+                load,
                 constraints,
                 self.params.solver,
                 self.force_scale,
@@ -226,7 +218,7 @@ class Anatomy:
                 self.springs,
                 self.tets,
                 self.params.layers,
-                lambda p, f=fraction: f * external(p),
+                load.scaled(fraction),
                 constraints if fraction == 1.0 else self._constraints_at(jaw, fraction),
                 self.params.solver,
                 self.force_scale,
@@ -339,13 +331,10 @@ class Anatomy:
         x = self.layers.positions.copy()
         if not jaw.is_rest:
             x, _ = self._move_jaw(x, jaw)
-        forces, _, _ = internal_forces(
-            x, system, self.springs, self.tets, self.params.layers, False
-        )
+        elements = system.elements(self.springs, self.tets)
+        forces, _, _ = elements.terms(x, self.params.layers, False)
         if system._factor is None:
-            _, *rest_blocks = internal_forces(
-                self.layers.positions, system, self.springs, self.tets, self.params.layers, True
-            )
+            _, _, rest_blocks = elements.terms(self.layers.positions, self.params.layers, True)
             system.factor(system.matrix(*rest_blocks))
         for name, contraction in contractions.items():
             nodes, muscle_forces = self.muscles[name].forces(x, contraction)

@@ -170,6 +170,17 @@ class LinearMuscle:
         length = np.linalg.norm(towards, axis=1, keepdims=True)
         return self.nodes, contraction * self.weights[:, None] * towards / np.maximum(length, 1e-12)
 
+    def energy(self, positions: np.ndarray, contraction: float) -> float:
+        """The pull's potential: a constant pull towards a point is the gradient of the distance."""
+        length = np.linalg.norm(self.attachment_position - positions[self.nodes], axis=1)
+        return float(contraction * (self.weights * length).sum())
+
+    def stiffness(self, positions: np.ndarray, contraction: float) -> tuple[np.ndarray, np.ndarray]:
+        """(nodes, (n, 3, 3) blocks of -d force / d position): a pull of strength T towards a
+        point at distance L resists sideways moves with stiffness T / L, like a taut string."""
+        towards = self.attachment_position - positions[self.nodes]
+        return self.nodes, _string_stiffness(towards, contraction * self.weights, 0.0)
+
 
 #: Within this fraction of its semi-minor axis from the epicentre a sphincter's pull fades to zero.
 SPHINCTER_CORE = 0.5
@@ -182,9 +193,9 @@ class SphincterMuscle:
     The pull has the muscle's full strength down to `SPHINCTER_CORE` of the semi-minor axis from
     the epicentre and falls linearly to zero at it: ring fibres drawn nearly shut can shorten no
     further (a muscle's force falls far below its rest length). A constant pull would turn about
-    at the epicentre, a force field with a kink there in which the equilibrium solver, whose
-    matrix does not hold the muscles' own derivatives, chatters instead of converging (the
-    eyelids' sphincter did: nodes behind the lids lie a few millimetres from the pupil).
+    at the epicentre, a force field with a kink there in which the equilibrium solver chatters
+    instead of converging (the eyelids' sphincter did: nodes behind the lids lie a few
+    millimetres from the pupil).
     """
 
     name: str
@@ -194,12 +205,26 @@ class SphincterMuscle:
     nodes: np.ndarray
     weights: np.ndarray
 
-    def forces(self, positions: np.ndarray, contraction: float) -> tuple[np.ndarray, np.ndarray]:
+    def _towards(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
         towards = self.epicentre - positions[self.nodes]
         towards[:, 2] = 0.0
-        length = np.linalg.norm(towards, axis=1, keepdims=True)
-        core = SPHINCTER_CORE * self.semi_minor
-        return self.nodes, contraction * self.weights[:, None] * towards / np.maximum(length, core)
+        return towards, np.linalg.norm(towards, axis=1), SPHINCTER_CORE * self.semi_minor
+
+    def forces(self, positions: np.ndarray, contraction: float) -> tuple[np.ndarray, np.ndarray]:
+        towards, length, core = self._towards(positions)
+        pull = contraction * self.weights / np.maximum(length, core)
+        return self.nodes, pull[:, None] * towards
+
+    def energy(self, positions: np.ndarray, contraction: float) -> float:
+        """The pull's potential: the in-plane distance to the epicentre, quadratic in the core."""
+        _, length, core = self._towards(positions)
+        far = np.where(length > core, length - 0.5 * core, 0.5 * length**2 / core)
+        return float(contraction * (self.weights * far).sum())
+
+    def stiffness(self, positions: np.ndarray, contraction: float) -> tuple[np.ndarray, np.ndarray]:
+        """(nodes, (n, 3, 3) blocks of -d force / d position), in the x-y plane only."""
+        towards, _, core = self._towards(positions)
+        return self.nodes, _string_stiffness(towards, contraction * self.weights, core, planar=True)
 
 
 @dataclass
@@ -221,6 +246,58 @@ class GuideForce:
 
     def forces(self, positions: np.ndarray, contraction: float) -> tuple[np.ndarray, np.ndarray]:
         return self.nodes, contraction * self.weights[:, None] * self.direction[None, :]
+
+    def energy(self, positions: np.ndarray, contraction: float) -> float:
+        return -float(contraction * (self.weights * (positions[self.nodes] @ self.direction)).sum())
+
+    def stiffness(self, positions: np.ndarray, contraction: float) -> tuple[np.ndarray, np.ndarray]:
+        """A push in a fixed direction does not change as the skin moves: no stiffness."""
+        return self.nodes[:0], np.zeros((0, 3, 3))
+
+
+def _string_stiffness(
+    towards: np.ndarray, strength: np.ndarray, core: float, planar: bool = False
+) -> np.ndarray:
+    """(n, 3, 3) blocks of -d f / d x for f = strength * t / max(|t|, core), t = target - x
+    (in the x-y plane if ``planar``): (strength / |t|) (I - u u^T) outside the core, where the
+    pull's size is constant and only its direction turns, and (strength / core) I inside it."""
+    length = np.linalg.norm(towards, axis=1)
+    u = towards / np.maximum(length, 1e-12)[:, None]
+    plane = np.diag([1.0, 1.0, 0.0]) if planar else np.eye(3)
+    outside = length > core
+    turning = plane[None] - u[:, :, None] * u[:, None, :]
+    blocks = np.where(outside[:, None, None], turning, plane[None])
+    return (strength / np.maximum(length, max(core, 1e-12)))[:, None, None] * blocks
+
+
+@dataclass
+class MuscleLoad:
+    """The pull of the active muscles (and guides), each at its contraction, times ``fraction``
+    of the load: its forces, its potential energy and its stiffness, for the solver."""
+
+    active: list[tuple[LinearMuscle | SphincterMuscle | GuideForce, float]]
+    fraction: float = 1.0
+
+    def scaled(self, fraction: float) -> MuscleLoad:
+        return MuscleLoad(self.active, fraction)
+
+    def forces(self, positions: np.ndarray) -> np.ndarray:
+        out = np.zeros_like(positions)
+        for muscle, contraction in self.active:
+            nodes, forces = muscle.forces(positions, contraction * self.fraction)
+            np.add.at(out, nodes, forces)
+        return out
+
+    def energy(self, positions: np.ndarray) -> float:
+        return sum(m.energy(positions, c * self.fraction) for m, c in self.active)
+
+    def stiffness(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(nodes, (n, 3, 3) blocks): -d force / d position at each pulled node (a node may
+        appear once per muscle that pulls it)."""
+        parts = [m.stiffness(positions, c * self.fraction) for m, c in self.active]
+        if not parts:
+            return np.zeros(0, np.int64), np.zeros((0, 3, 3))
+        return np.concatenate([n for n, _ in parts]), np.concatenate([b for _, b in parts])
 
 
 def linear_zone(

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -41,25 +42,35 @@ class Constraints:
     sphere_centres: list[np.ndarray] = field(default_factory=list)
     sphere_radii: list[float] = field(default_factory=list)
 
-    def contacts(self, x: np.ndarray, slack: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Nodes on or inside a surface: (nodes, their surface points, outward normals)."""
+    def contacts(
+        self, x: np.ndarray, slack: float, held: np.ndarray | None = None, band: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nodes on or inside a surface: (nodes, their points on the surface, outward normals).
+
+        The ``held`` nodes (those a contact held in the last step) count as on the surface up to
+        ``band`` outside it: a step slides them along the tangent, which lifts a node off a
+        curved surface, and letting it go for that would make the contact flicker on and off
+        from step to step (and the solve never settle).
+        """
         nodes, points, normals = [], [], []
+        kept = np.zeros(len(x), bool)
+        if held is not None:
+            kept[held] = True
         if len(self.plane_nodes):
             gap = np.einsum("ij,ij->i", x[self.plane_nodes] - self.plane_points, self.plane_normals)
-            hit = gap < slack
+            hit = (gap < slack) | (kept[self.plane_nodes] & (gap < band))
             nodes.append(self.plane_nodes[hit])
-            inside = x[self.plane_nodes[hit]]
-            points.append(inside - np.minimum(gap[hit], 0.0)[:, None] * self.plane_normals[hit])
+            points.append(x[self.plane_nodes[hit]] - gap[hit, None] * self.plane_normals[hit])
             normals.append(self.plane_normals[hit])
         for members, centre, radius in zip(
             self.sphere_nodes, self.sphere_centres, self.sphere_radii, strict=True
         ):
             offset = x[members] - centre
             distance = np.linalg.norm(offset, axis=1)
-            hit = distance < radius + slack
+            hit = (distance < radius + slack) | (kept[members] & (distance < radius + band))
             normal = offset[hit] / np.maximum(distance[hit], 1e-12)[:, None]
             nodes.append(members[hit])
-            points.append(centre + normal * np.maximum(distance[hit], radius)[:, None])
+            points.append(centre + normal * radius)
             normals.append(normal)
         if not nodes:
             return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
@@ -73,21 +84,25 @@ def spring_forces(
     stiffness: np.ndarray,
     layer: LayerParams,
     blocks: bool,
-) -> tuple[np.ndarray, np.ndarray | None]:
-    """Forces (N, 3) of biphasic springs, and each spring's 3x3 stiffness block if asked.
+) -> tuple[np.ndarray, float, np.ndarray | None]:
+    """Forces (N, 3) and elastic energy of biphasic springs, and each spring's 3x3 stiffness
+    block if asked.
 
     Force along a spring: k * strain below the strain threshold, and k * ratio past it (paper
-    Fig. 2a); compression is linear.
+    Fig. 2a); compression is linear. The energy is rest length x the integral of that force
+    over strain.
     """
     d = x[pairs[:, 0]] - x[pairs[:, 1]]
-    length = np.linalg.norm(d, axis=1)
+    length = np.sqrt(np.einsum("ij,ij->i", d, d))
     u = d / np.maximum(length, 1e-12)[:, None]
     strain = (length - rest) / rest
     threshold = layer.strain_threshold
     over = strain > threshold
-    tension = np.where(
-        over, stiffness * (threshold + layer.stiff_ratio * (strain - threshold)), stiffness * strain
-    )
+    beyond = np.maximum(strain - threshold, 0.0)
+    below = np.minimum(strain, threshold)
+    tension = stiffness * (below + layer.stiff_ratio * beyond)
+    density = 0.5 * below**2 + threshold * beyond + 0.5 * layer.stiff_ratio * beyond**2
+    energy = float((stiffness * rest * density).sum())
     f = -tension[:, None] * u  # on the first node
     forces = np.zeros_like(x)
     for k in range(3):
@@ -95,12 +110,21 @@ def spring_forces(
             pairs[:, 1], weights=f[:, k], minlength=len(x)
         )
     if not blocks:
-        return forces, None
+        return forces, energy, None
     slope = np.where(over, stiffness * layer.stiff_ratio, stiffness) / rest
     geometric = np.maximum(tension, 0.0) / np.maximum(length, 1e-12)
     outer = u[:, :, None] * u[:, None, :]
     block = (slope - geometric)[:, None, None] * outer + geometric[:, None, None] * np.eye(3)
-    return forces, block
+    return forces, energy, block
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (K, 3) arrays (np.cross spends more on checks than on this)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 def volume_terms(
@@ -111,9 +135,9 @@ def volume_terms(
     p = x[nodes]
     e1, e2, e3 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
     g = np.empty_like(p)
-    g[:, 1] = np.cross(e2, e3) / 6.0
-    g[:, 2] = np.cross(e3, e1) / 6.0
-    g[:, 3] = np.cross(e1, e2) / 6.0
+    g[:, 1] = _cross(e2, e3) / 6.0
+    g[:, 2] = _cross(e3, e1) / 6.0
+    g[:, 3] = _cross(e1, e2) / 6.0
     g[:, 0] = -(g[:, 1] + g[:, 2] + g[:, 3])
     volume = np.einsum("ij,ij->i", e1, g[:, 1])
     scale = modulus / np.abs(rest)
@@ -125,34 +149,33 @@ def volume_terms(
         forces[:, k] = np.bincount(nodes.ravel(), weights=push[:, :, k].ravel(), minlength=len(x))
     if not blocks:
         return forces, energy, None
-    block = scale[:, None, None, None, None] * g[:, :, None, :, None] * g[:, None, :, None, :]
+    root = np.sqrt(scale)[:, None, None] * g  # scale g_i g_j^T in one product
+    block = root[:, :, None, :, None] * root[:, None, :, None, :]
     return forces, energy, block
 
 
-def internal_forces(x: np.ndarray, system, springs, tets, layer: LayerParams, blocks: bool):
-    """Spring and volume forces (N, 3) on the elements that touch ``system``'s dynamic set, and
-    their stiffness blocks if asked (for `DynamicSystem.matrix`)."""
-    sel, tsel = system.springs, system.tets
-    forces, spring_blocks = spring_forces(
-        x, springs.pairs[sel], springs.rest[sel], springs.stiffness[sel], layer, blocks
-    )
-    volume_forces, _, tet_blocks = volume_terms(
-        x, tets.nodes[tsel], tets.rest[tsel], tets.modulus[tsel], blocks
-    )
-    return forces + volume_forces, spring_blocks, tet_blocks
+@dataclass(frozen=True)
+class Elements:
+    """The springs and tetrahedra that touch one dynamic set, sliced out of the lattice once."""
 
+    pairs: np.ndarray
+    rest: np.ndarray
+    stiffness: np.ndarray
+    tet_nodes: np.ndarray
+    tet_rest: np.ndarray
+    tet_modulus: np.ndarray
 
-def spring_energy(
-    x: np.ndarray, pairs: np.ndarray, rest: np.ndarray, stiffness: np.ndarray, layer: LayerParams
-) -> float:
-    """Elastic energy of biphasic springs: rest length x the integral of the force over strain."""
-    length = np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1)
-    strain = (length - rest) / rest
-    c = layer.strain_threshold
-    over = np.maximum(strain - c, 0.0)
-    below = np.minimum(strain, c)
-    density = 0.5 * below**2 + c * over + 0.5 * layer.stiff_ratio * over**2
-    return float((stiffness * rest * density).sum())
+    def terms(self, x: np.ndarray, layer: LayerParams, blocks: bool):
+        """Internal forces (N, 3), elastic energy, and the springs' and tetrahedra's stiffness
+        blocks (for `DynamicSystem.matrix`) if asked, else None."""
+        forces, energy, spring_blocks = spring_forces(
+            x, self.pairs, self.rest, self.stiffness, layer, blocks
+        )
+        volume_forces, volume_energy, tet_blocks = volume_terms(
+            x, self.tet_nodes, self.tet_rest, self.tet_modulus, blocks
+        )
+        stiffness = (spring_blocks, tet_blocks) if blocks else None
+        return forces + volume_forces, energy + volume_energy, stiffness
 
 
 class DynamicSystem:
@@ -220,10 +243,31 @@ class DynamicSystem:
         self.diagonal = diagonal[self.dynamic]  # the mass term, per node
         self.n_blocks = len(keys)
         self._factor = None
+        self._elements: Elements | None = None
 
-    def matrix(self, blocks: np.ndarray, tet_blocks: np.ndarray):
+    def elements(self, springs, tets) -> Elements:
+        """The lattice's springs and tetrahedra that touch this dynamic set (kept after first use)."""
+        if self._elements is None:
+            s, t = self.springs, self.tets
+            self._elements = Elements(
+                springs.pairs[s],
+                springs.rest[s],
+                springs.stiffness[s],
+                tets.nodes[t],
+                tets.rest[t],
+                tets.modulus[t],
+            )
+        return self._elements
+
+    def matrix(
+        self,
+        blocks: np.ndarray,
+        tet_blocks: np.ndarray,
+        node_blocks: tuple[np.ndarray, np.ndarray] | None = None,
+    ):
         """The BSR system matrix from the blocks of the springs in ``self.springs`` and of the
-        tetrahedra in ``self.tets``."""
+        tetrahedra in ``self.tets``, plus ``node_blocks`` (nodes, (n, 3, 3)) on the diagonal
+        (the muscles' stiffness; nodes outside the dynamic set are left out)."""
         from scipy.sparse import bsr_matrix
 
         flat = np.concatenate([blocks.reshape(-1, 9), tet_blocks.reshape(-1, 9)])
@@ -231,6 +275,10 @@ class DynamicSystem:
         data[self.diagonal_slots, 0] += self.diagonal
         data[self.diagonal_slots, 4] += self.diagonal
         data[self.diagonal_slots, 8] += self.diagonal
+        if node_blocks is not None:
+            local = self.local[node_blocks[0]]
+            mine = local >= 0
+            np.add.at(data, self.diagonal_slots[local[mine]], node_blocks[1][mine].reshape(-1, 9))
         n = 3 * len(self.dynamic)
         return bsr_matrix((data.reshape(-1, 3, 3), self.indices, self.indptr), shape=(n, n))
 
@@ -300,6 +348,17 @@ def filtered_pcg(
     return x, done
 
 
+class _State(NamedTuple):
+    """Where one step of `equilibrium` starts (or where one trial of its line search lands)."""
+
+    x: np.ndarray  # (N, 3) positions, contacts on their surfaces
+    residual: np.ndarray  # (D, 3) net force on the dynamic nodes, filtered by the contacts
+    local: np.ndarray  # dynamic-set indices of the nodes a contact holds
+    normals: np.ndarray  # their surfaces' outward normals
+    energy: float  # potential energy: the elements' and the muscles'
+    stiffness: tuple | None  # the elements' and muscles' stiffness blocks at x, if computed
+
+
 @dataclass
 class SolveStats:
     steps: int = 0
@@ -317,7 +376,7 @@ def equilibrium(
     springs,
     tets,
     layer: LayerParams,
-    external: Callable[[np.ndarray], np.ndarray],
+    load,
     constraints: Constraints,
     params: SolverParams,
     force_scale: float,
@@ -325,67 +384,56 @@ def equilibrium(
 ) -> tuple[np.ndarray, SolveStats]:
     """Iterate implicit Euler steps from ``x`` until forces and steps fall below the tolerances.
 
-    ``external(x)`` gives the muscle forces (N, 3). Each step is limited to a fraction of a
+    ``load`` is the muscles' pull (a `MuscleLoad`): its forces (N, 3), potential energy and
+    stiffness at given positions. The muscles' stiffness is in each step's matrix: a pull
+    towards a point turns as the skin moves, and without its derivative the steps converge
+    only linearly (a strong contraction took hundreds). Each step is limited to a fraction of a
     spring's length (a trust region), then halved until the energy falls enough (a backtracking
     line search): a stiff, strongly nonlinear lattice overshoots otherwise. Returns the positions
     and what it took.
     """
     stats = SolveStats(dynamic_nodes=len(system.dynamic))
-    pairs = springs.pairs[system.springs]
-    rest = springs.rest[system.springs]
-    stiffness = springs.stiffness[system.springs]
-    tet_nodes = tets.nodes[system.tets]
-    tet_rest = tets.rest[system.tets]
-    tet_modulus = tets.modulus[system.tets]
+    elements = system.elements(springs, tets)
     dyn = system.dynamic
     slack = 1e-6 * length_scale
-    reach = 1.0 * float(np.median(rest))
+    reach = 1.0 * float(np.median(elements.rest))
 
-    def internal(x: np.ndarray, blocks: bool):
-        forces, spring_blocks = spring_forces(x, pairs, rest, stiffness, layer, blocks)
-        volume_forces, volume_energy, tet_blocks = volume_terms(
-            x, tet_nodes, tet_rest, tet_modulus, blocks
-        )
-        return forces + volume_forces, spring_blocks, tet_blocks
-
-    def energy_of(x: np.ndarray, push: np.ndarray) -> float:
-        _, volume_energy, _ = volume_terms(x, tet_nodes, tet_rest, tet_modulus, False)
-        return (
-            spring_energy(x, pairs, rest, stiffness, layer)
-            + volume_energy
-            - float((push * x[dyn]).sum())
-        )
-
-    def state(x: np.ndarray, blocks: bool):
-        """Positions put back onto the surfaces, the filtered residual, and the active contacts."""
+    def state(x: np.ndarray, blocks: bool, held: np.ndarray) -> _State:
+        """Positions put back onto the surfaces, the filtered residual and the active contacts,
+        the elastic energy, the muscle forces, and the stiffness blocks if asked."""
         x = x.copy()
-        nodes, points, normals = constraints.contacts(x, slack)
+        nodes, points, normals = constraints.contacts(x, slack, dyn[held], reach)
         local = system.local[nodes]
         mine = local >= 0
         x[nodes[mine]] = points[mine]
         local, normals = local[mine], normals[mine]
-        forces, spring_blocks, tet_blocks = internal(x, blocks)
-        residual = (forces + external(x))[dyn]
+        forces, energy, stiffness = elements.terms(x, layer, blocks)
+        residual = forces[dyn] + load.forces(x)[dyn]
+        energy += load.energy(x)
+        if blocks:
+            stiffness = (*stiffness, load.stiffness(x))
         # A contact holds only while the force presses the node into the surface.
         pressing = np.einsum("ij,ij->i", residual[local], normals) < 0
         local, normals = local[pressing], normals[pressing]
         residual[local] -= np.einsum("ij,ij->i", residual[local], normals)[:, None] * normals
-        return x, residual, (spring_blocks, tet_blocks), local, normals
+        return _State(x, residual, local, normals, energy, stiffness)
 
-    x, residual, blocks, local, normals = state(x, True)
+    now = state(x, True, np.zeros(0, np.int64))
     precondition = None
     for step in range(1, params.max_steps + 1):
-        if step > 1:
-            _, *blocks = internal(x, True)
-        matrix = system.matrix(*blocks)
+        stiffness = now.stiffness or (
+            *elements.terms(now.x, layer, True)[2],
+            load.stiffness(now.x),
+        )
+        matrix = system.matrix(*stiffness)
         if precondition is None:
             precondition = system.factor(matrix)
         dx, iterations = filtered_pcg(
             matrix,
-            residual.reshape(-1),
+            now.residual.reshape(-1),
             precondition,
-            normals,
-            local,
+            now.normals,
+            now.local,
             params.cg_iterations,
             params.cg_tolerance,
         )
@@ -401,24 +449,22 @@ def equilibrium(
         longest = float(np.linalg.norm(dx, axis=1).max()) if len(dx) else 0.0
         if longest > reach:
             dx *= reach / longest
-        # Backtracking on the energy (springs, plus the muscles' work with their forces held
-        # fixed over the step): the step solves a positive definite system, so it always points
-        # downhill, and a step that overshoots is halved until the energy falls enough.
-        push = external(x)[dyn]
-        energy = energy_of(x, push)
-        slope = -float((residual * dx).sum())
+        # Backtracking on the energy (springs, volumes and the muscles' potential): the step
+        # solves a positive definite system, so it always points downhill, and a step that
+        # overshoots is halved until the energy falls enough. The first trial, usually taken,
+        # also computes the blocks of the next step's matrix.
+        slope = -float((now.residual * dx).sum())
         scale = 1.0
         while True:
-            trial = x.copy()
-            trial[dyn] += scale * dx
-            trial, trial_residual, _, trial_local, trial_normals = state(trial, False)
-            trial_energy = energy_of(trial, push)
-            if trial_energy <= energy + 1e-4 * scale * slope or scale < 1 / 64:
+            trial_x = now.x.copy()
+            trial_x[dyn] += scale * dx
+            trial = state(trial_x, scale == 1.0, now.local)
+            if trial.energy <= now.energy + 1e-4 * scale * slope or scale < 1 / 64:
                 break
             scale *= 0.5
-        x, residual, local, normals = trial, trial_residual, trial_local, trial_normals
+        now = trial
         moved = scale * float(np.abs(dx).max()) if len(dx) else 0.0
-        largest = float(np.abs(residual).max(initial=0.0))
+        largest = float(np.abs(now.residual).max(initial=0.0))
         stats.residual = largest
         # Equilibrium is reached when the forces balance; a node may still drift along a
         # direction that costs no energy (a compressed, straightened spring has none sideways),
@@ -429,4 +475,4 @@ def equilibrium(
         ):
             stats.converged = True
             break
-    return x, stats
+    return now.x, stats
