@@ -21,6 +21,7 @@ weights: intensity/63 for each of the two selects (select 0 is the neutral face 
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -123,22 +124,6 @@ def high_level_weights(viseme: np.ndarray, expression: np.ndarray) -> np.ndarray
     return out
 
 
-def _frame_high_level_weights(viseme: np.ndarray, expression: np.ndarray) -> np.ndarray:
-    """`high_level_weights` for one frame, without the vector machinery (a frame is hot)."""
-    out = np.zeros(NUM_VISEMES + NUM_EXPRESSIONS)
-    select1, select2, blend = viseme[:3].tolist()
-    select_e1, intensity1, select_e2, intensity2 = expression[:4].tolist()
-    if select1:
-        out[int(select1) - 1] += blend / 63.0
-    if select2:
-        out[int(select2) - 1] += 1.0 - blend / 63.0
-    if select_e1:
-        out[NUM_VISEMES + int(select_e1) - 1] += intensity1 / 63.0
-    if select_e2:
-        out[NUM_VISEMES + int(select_e2) - 1] += intensity2 / 63.0
-    return out
-
-
 @dataclass(frozen=True)
 class RigidStep:
     """One rigid channel, resolved to vertex rows of the stacked positions."""
@@ -178,21 +163,27 @@ class Rig:
         }
         self.n_vertices = n = int(offsets[-1])
         self.neutral = np.concatenate([p.vertices for p in model.parts.values()]).astype(np.float32)
-        self._neutral_cm = np.ascontiguousarray(self.neutral.T).reshape(-1)
         self.curves, self.key_names = key_curves(model)
         targets = [k for number in sorted(model.fap_targets) for k in model.fap_targets[number]]
         high = [model.visemes.get(v) for v in range(1, NUM_VISEMES + 1)]
         high += [model.expressions.get(e) for e in range(1, NUM_EXPRESSIONS + 1)]
         self.high_level_present = np.array([t is not None for t in high])
+        # Where visemes 1..14 then expressions 1..6 sit among the weights (-1: not in the model).
+        row = len(targets) - 1 + np.cumsum(self.high_level_present)
+        self._high_level_row = np.where(self.high_level_present, row, -1).tolist()
         rows = targets + [t for t in high if t is not None]
-        # One dense float32 row per target (3V columns, coordinate-major). Dense beats sparse here:
-        # a face's targets overlap, and BLAS does a batch of frames on every core.
-        self.basis = np.zeros((len(rows), 3 * n), np.float32)
+        # One dense float32 row per target (3V columns, coordinate-major), and the neutral face as
+        # one more row whose weight is always 1. Dense beats sparse here: a face's targets
+        # overlap, and BLAS does a batch of frames on every core.
+        self._rows = np.zeros((len(rows) + 1, 3 * n), np.float32)
+        self._rows[-1] = self.neutral.T.reshape(-1)
+        self.basis = self._rows[:-1]  # the targets alone (a view)
         for r, target in enumerate(rows):
             view = self.basis[r].reshape(3, n)
             for part, displacement in target.displacements.items():
                 columns = self.part_slices[part].start + displacement.indices
                 view[:, columns] += displacement.deltas.T
+        self._scratch = threading.local()
         self.rigid = [
             RigidStep(
                 column=c.fap - 1,
@@ -206,6 +197,8 @@ class Rig:
             for c in model.rigid
         ]
         self.head_pivot = model.head_pivot
+        if self.head_pivot is not None:
+            self._head_pivot_list = np.asarray(self.head_pivot, np.float64).tolist()
 
     # -- weights ---------------------------------------------------------------------------------
 
@@ -222,21 +215,14 @@ class Rig:
     ) -> np.ndarray:
         """(V, 3) float32 positions of all parts for one frame of held values.
 
-        One frame is hot, so this avoids numpy's per-call overhead where it can: the morphs go
-        into rows 0-2 of a (4, V) block whose row 3 is ones, rigid parts turn in place, and head
-        rotation, its translation and the transpose to (V, 3) are one product with [R | t].
+        One frame is hot, so this avoids numpy's per-call overhead where it can: the morphs and
+        the neutral face (a row of weight 1) go into rows 0-2 of a kept (4, V) block whose row 3
+        is ones, rigid parts turn in place, and head rotation, its translation and the transpose
+        to (V, 3) are one product with [R | t].
         """
-        k = len(self.key_names)
-        weights = np.empty(self.basis.shape[0], np.float32)
-        weights[:k] = np.interp(
-            values[self.curves.column] + self.curves.offset, self.curves.xp, self.curves.fp
-        )
-        weights[k:] = _frame_high_level_weights(viseme, expression)[self.high_level_present]
-        n = self.n_vertices
-        block = np.empty((4, n), np.float32)
-        np.dot(weights, self.basis, out=block[:3].reshape(-1))
-        block[:3].reshape(-1)[:] += self._neutral_cm
-        block[3] = 1.0
+        weights = self._frame_weights(values, viseme, expression)
+        block = self._block()
+        np.dot(weights, self._rows, out=block[:3].reshape(-1))
         for step in self.rigid:
             amount = float(values[step.column]) * step.per_unit
             if amount:
@@ -244,18 +230,52 @@ class Rig:
                 part[:3] = np.dot(step.affine(amount), part)
         return np.dot(block.T, self._head_affine(values).T)
 
+    def _frame_weights(
+        self, values: np.ndarray, viseme: np.ndarray, expression: np.ndarray
+    ) -> np.ndarray:
+        """One frame's weights, the neutral face's 1 last. The high-level records are a handful
+        of numbers, done in plain floats: numpy's per-call cost would outweigh them."""
+        k = len(self.key_names)
+        weights = np.zeros(len(self._rows), np.float32)
+        weights[:k] = np.interp(
+            values[self.curves.column] + self.curves.offset, self.curves.xp, self.curves.fp
+        )
+        weights[-1] = 1.0
+        row = self._high_level_row
+        select1, select2, blend = viseme[:3].tolist()
+        select_e1, intensity1, select_e2, intensity2 = expression[:4].tolist()
+        for index, weight in (
+            (select1, blend / 63.0),
+            (select2, 1.0 - blend / 63.0),
+            (select_e1 and NUM_VISEMES + select_e1, intensity1 / 63.0),
+            (select_e2 and NUM_VISEMES + select_e2, intensity2 / 63.0),
+        ):
+            if index and row[int(index) - 1] >= 0:
+                weights[row[int(index) - 1]] += weight
+        return weights
+
+    def _block(self) -> np.ndarray:
+        """This thread's (4, V) float32 scratch block, row 3 ones (kept between frames)."""
+        block = getattr(self._scratch, "block", None)
+        if block is None:
+            block = self._scratch.block = np.empty((4, self.n_vertices), np.float32)
+            block[3] = 1.0
+        return block
+
     def _head_affine(self, values: np.ndarray) -> np.ndarray:
         """(3, 4) float32 [R | t] of head rotation for one frame (identity without a pivot)."""
-        pitch, yaw, roll = (values[47:50] * fapstream.ANGLE_UNIT).tolist()
+        pitch, yaw, roll = values[47:50].tolist()
         if self.head_pivot is None or not (pitch or yaw or roll):
             return _IDENTITY_AFFINE
-        return _affine(_head_rotation_rows(pitch, yaw, roll), self.head_pivot.tolist())
+        unit = fapstream.ANGLE_UNIT
+        rows = _head_rotation_rows(pitch * unit, yaw * unit, roll * unit)
+        return _affine(rows, self._head_pivot_list)
 
     def batch(self, values: np.ndarray, viseme: np.ndarray, expression: np.ndarray) -> np.ndarray:
         """(N, V, 3) float32 positions for N frames: one matrix product for the morphs."""
         weights = self.weights(values, viseme, expression)
         flat = weights @ self.basis
-        flat += self._neutral_cm
+        flat += self._rows[-1]
         out = flat.reshape(len(values), 3, self.n_vertices)
         self._rigid(out, values)
         return np.ascontiguousarray(out.transpose(0, 2, 1))
