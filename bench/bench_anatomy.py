@@ -28,6 +28,11 @@ def timed(function):
     return result, time.perf_counter() - start
 
 
+def _steps(stats) -> str:
+    """How the solve went: its steps, and whether it reached equilibrium."""
+    return f"{stats.steps} steps" + ("" if stats.converged else " NOT CONVERGED")
+
+
 def measure_warm_up() -> None:
     """Build once untimed, so that the first figure does not carry the imports (scipy, VTK)."""
     head = generate_head(vertices=500)
@@ -58,10 +63,17 @@ def measure(vertices: int) -> list[tuple]:
     ):
         _, pre = timed(lambda c=contractions, j=jaw: anatomy._adaptive_set(c, j or JawPose()))
         _, adaptive = timed(lambda c=contractions, j=jaw: anatomy.solve(c, j))
-        nodes = anatomy.last_stats.dynamic_nodes
+        adaptive_stats = anatomy.last_stats
         _, full = timed(lambda c=contractions, j=jaw: anatomy.solve(c, j, adaptive=False))
+        full_stats = anatomy.last_stats
         rows.append(
-            ("", f"{label}: full solve", f"{full:.3f}", "", f"{len(anatomy.soft_nodes)} nodes")
+            (
+                "",
+                f"{label}: full solve",
+                f"{full:.3f}",
+                "",
+                f"{len(anatomy.soft_nodes)} nodes, {_steps(full_stats)}",
+            )
         )
         rows.append(
             (
@@ -69,7 +81,8 @@ def measure(vertices: int) -> list[tuple]:
                 f"  adaptive (+{pre:.3f} s once)",
                 f"{adaptive:.3f}",
                 "",
-                f"{nodes} nodes, {full / adaptive:.1f}x faster",
+                f"{adaptive_stats.dynamic_nodes} nodes, {_steps(adaptive_stats)}, "
+                f"{full / adaptive:.1f}x faster",
             )
         )
     return rows

@@ -117,6 +117,23 @@ def test_blending_matches_the_reference(seed):
             np.testing.assert_allclose(batch[f, rows], single[rows], atol=2e-5 * scale)
 
 
+def test_one_rig_serves_several_threads():
+    # Each thread has its own scratch block: frames computed at once come out as one at a time.
+    from concurrent.futures import ThreadPoolExecutor
+
+    rig = Rig(random_model(3))
+    values, viseme, expression = random_frames(rig.model, np.random.default_rng(7), 40)
+    alone = [rig.positions(values[f], viseme[f], expression[f]) for f in range(40)]
+
+    def frame(f):
+        return rig.positions(values[f], viseme[f], expression[f])
+
+    with ThreadPoolExecutor(4) as pool:
+        together = list(pool.map(frame, list(range(40)) * 5))
+    for f, got in enumerate(together):
+        np.testing.assert_array_equal(got, alone[f % 40])
+
+
 def test_zero_faps_give_the_neutral_face_exactly():
     model = random_model(1)
     rig = Rig(model)

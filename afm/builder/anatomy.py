@@ -335,7 +335,8 @@ class Anatomy:
         forces, _, _ = elements.terms(x, self.params.layers, False)
         if system._factor is None:
             _, _, rest_blocks = elements.terms(self.layers.positions, self.params.layers, True)
-            system.factor(system.matrix(*rest_blocks))
+            springs_k, tets_k = rest_blocks
+            system.factor(system.matrix(springs_k.definite, tets_k))
         for name, contraction in contractions.items():
             nodes, muscle_forces = self.muscles[name].forces(x, contraction)
             np.add.at(forces, nodes, muscle_forces)

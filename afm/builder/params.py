@@ -100,8 +100,10 @@ class SolverParams:
     cg_iterations: int = 30
     cg_tolerance: float = 1e-8
     #: When a solve needs this many iterations, the system has drifted from the factorised one:
-    #: factorise the current matrix for the steps that remain.
-    refactor_iterations: int = 10
+    #: factorise the current matrix for the steps that remain. (The factorisation leaves out the
+    #: compressed springs' negative stiffness, so even a fresh one needs several iterations on a
+    #: compressed lattice: 10 refactorised at nearly every step there, 16 does not.)
+    refactor_iterations: int = 16
     #: Adaptive simulation (paper 3.4): nodes that move more than this fraction of the largest
     #: move in the preprocessing step join a muscle's dynamic set.
     wave_threshold: float = 0.01

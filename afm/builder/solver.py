@@ -5,18 +5,23 @@ Newton step on static equilibrium:
 
     (M / h^2 + c M / h + K(x)) dx = f(x)
 
-with f the spring and muscle forces and K = -df/dx the springs' stiffness (the part of each
-spring's Hessian that stays positive semi-definite: a compressed spring's geometric term is
-dropped, as Baraff and Witkin do). Only the nodes of a dynamic set move; every other node keeps
-its position. Constraints are filters, as in Baraff and Witkin's modified conjugate gradients: a
-node on the skull or an eyeball may slide along the surface but not move into it, and a fixed node
-does not move at all.
+with f the spring, volume and muscle forces and K = -df/dx their stiffness. K is the exact
+Hessian of the springs, with the negative sideways stiffness of a compressed spring that
+Baraff and Witkin drop to keep K definite: without it, a strongly compressed lattice (a mouth
+pursed by the orbicularis oris, a cheek bunched by the zygomaticus) creeps towards its
+equilibrium along the buckling direction for hundreds of steps instead of reaching it in tens.
+Where K has negative curvature the conjugate gradients stop early (Steihaug's truncated CG), and
+the trust region and the line search keep each step downhill. Only the nodes of a dynamic set
+move; every other node keeps its position. Constraints are filters, as in Baraff and Witkin's
+modified conjugate gradients: a node on the skull or an eyeball may slide along the surface but
+not move into it, and a fixed node does not move at all.
 
 Each step's linear system is solved by one preconditioned conjugate-gradient solve on a scipy
-sparse matrix. The preconditioner is the exact factorisation of the dynamic set's matrix at
-rest, computed once per dynamic set and reused: with the same lattice and small strains the
-system changes little from one solve to the next, so conjugate gradients need a handful of
-iterations, and a whole face is dozens of cheap solves rather than dozens of simulations.
+sparse matrix. The preconditioner is an exact factorisation of the definite part of the dynamic
+set's matrix (without the compressed springs' negative term), at rest first, computed once per
+dynamic set and reused: with the same lattice and small strains the system changes little from
+one solve to the next, so conjugate gradients need a handful of iterations, and a whole face is
+dozens of cheap solves rather than dozens of simulations.
 """
 
 from __future__ import annotations
@@ -77,6 +82,14 @@ class Constraints:
         return np.concatenate(nodes), np.concatenate(points), np.concatenate(normals)
 
 
+class SpringBlocks(NamedTuple):
+    """Each spring's 3x3 stiffness block: exact, and without a compressed spring's negative
+    sideways stiffness (positive semi-definite)."""
+
+    exact: np.ndarray
+    definite: np.ndarray
+
+
 def spring_forces(
     x: np.ndarray,
     pairs: np.ndarray,
@@ -84,7 +97,7 @@ def spring_forces(
     stiffness: np.ndarray,
     layer: LayerParams,
     blocks: bool,
-) -> tuple[np.ndarray, float, np.ndarray | None]:
+) -> tuple[np.ndarray, float, SpringBlocks | None]:
     """Forces (N, 3) and elastic energy of biphasic springs, and each spring's 3x3 stiffness
     block if asked.
 
@@ -112,10 +125,13 @@ def spring_forces(
     if not blocks:
         return forces, energy, None
     slope = np.where(over, stiffness * layer.stiff_ratio, stiffness) / rest
-    geometric = np.maximum(tension, 0.0) / np.maximum(length, 1e-12)
+    geometric = tension / np.maximum(length, 1e-12)
     outer = u[:, :, None] * u[:, None, :]
     block = (slope - geometric)[:, None, None] * outer + geometric[:, None, None] * np.eye(3)
-    return forces, energy, block
+    # A compressed spring's sideways stiffness is negative (it would buckle): the exact block
+    # has it, the positive semi-definite one (for factorisations) leaves it out.
+    softening = np.minimum(geometric, 0.0)[:, None, None] * (np.eye(3) - outer)
+    return forces, energy, SpringBlocks(block, block - softening)
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -243,6 +259,9 @@ class DynamicSystem:
         self.diagonal = diagonal[self.dynamic]  # the mass term, per node
         self.n_blocks = len(keys)
         self._factor = None
+        # The last factorisation a solve needed (of a strained state): the next solve on this set,
+        # in a build usually from a nearby equilibrium, starts with it instead of the rest one.
+        self.recent: Callable[[np.ndarray], np.ndarray] | None = None
         self._elements: Elements | None = None
 
     def elements(self, springs, tets) -> Elements:
@@ -336,7 +355,15 @@ def filtered_pcg(
     done = 0
     for done in range(1, iterations + 1):  # noqa: B007 (the count is returned)
         q = filt(matrix @ p)
-        alpha = rz / (p @ q)
+        curvature = p @ q
+        if not curvature > 0:
+            # Negative curvature (compressed springs buckling): stop, as Steihaug's truncated
+            # conjugate gradients do, with the step so far, or on the first iteration the
+            # preconditioned gradient (the trust region and the line search size it).
+            if done == 1:
+                x = p.copy()
+            break
+        alpha = rz / curvature
         x += alpha * p
         r -= alpha * q
         z = filt(precondition(r))
@@ -368,6 +395,11 @@ class SolveStats:
     dynamic_nodes: int = 0
     refactorisations: int = 0
     increments: int = 1
+
+
+def _definite(system: DynamicSystem, blocks: tuple):
+    """The matrix to factorise: the springs' definite blocks, the rest as they are."""
+    return system.matrix(blocks[0].definite, *blocks[1:])
 
 
 def equilibrium(
@@ -421,13 +453,10 @@ def equilibrium(
     now = state(x, True, np.zeros(0, np.int64))
     precondition = None
     for step in range(1, params.max_steps + 1):
-        stiffness = now.stiffness or (
-            *elements.terms(now.x, layer, True)[2],
-            load.stiffness(now.x),
-        )
-        matrix = system.matrix(*stiffness)
+        blocks = now.stiffness or (*elements.terms(now.x, layer, True)[2], load.stiffness(now.x))
+        matrix = system.matrix(blocks[0].exact, *blocks[1:])
         if precondition is None:
-            precondition = system.factor(matrix)
+            precondition = system.recent or system.factor(_definite(system, blocks))
         dx, iterations = filtered_pcg(
             matrix,
             now.residual.reshape(-1),
@@ -441,7 +470,7 @@ def equilibrium(
         if iterations >= params.refactor_iterations:
             # The strains have moved the system far from the rest state (biphasic springs past
             # their threshold): factorise the current matrix for the steps that remain.
-            precondition = factorise(matrix).solve
+            precondition = system.recent = factorise(_definite(system, blocks)).solve
             stats.refactorisations += 1
         dx = dx.reshape(-1, 3)
         # Trust region: no node moves farther than a quarter of a typical spring in one step, so

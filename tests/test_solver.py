@@ -1,0 +1,103 @@
+"""The equilibrium solver's derivatives, checked against finite differences, and its convergence
+on a strongly compressed lattice."""
+
+import numpy as np
+import pytest
+from anatomies import head_inputs
+
+from afm.builder import build_anatomy
+from afm.builder.muscles import LinearMuscle, MuscleLoad, SphincterMuscle
+from afm.builder.params import LayerParams
+from afm.builder.solver import spring_forces
+
+LAYER = LayerParams()
+
+
+def numeric_jacobian(force, x: np.ndarray, step: float = 1e-6) -> np.ndarray:
+    """-d force / d x by central differences, for a force on all of x (flattened)."""
+    columns = []
+    for i in range(x.size):
+        dx = np.zeros(x.size)
+        dx[i] = step
+        plus = force((x.ravel() + dx).reshape(x.shape)).ravel()
+        minus = force((x.ravel() - dx).reshape(x.shape)).ravel()
+        columns.append(-(plus - minus) / (2 * step))
+    return np.array(columns).T
+
+
+@pytest.mark.parametrize("strain", [-0.3, 0.05, 0.4])  # compressed, linear, past the threshold
+def test_spring_block_is_the_derivative_of_its_force(strain):
+    pairs = np.array([[0, 1]])
+    rest = np.array([2.0])
+    stiffness = np.array([3.0])
+    x = np.array([[0.0, 0.0, 0.0], [2.0 * (1 + strain), 0.0, 0.0]]) @ _tilt()
+
+    def force(y):
+        return spring_forces(y, pairs, rest, stiffness, LAYER, False)[0]
+
+    _, energy, blocks = spring_forces(x, pairs, rest, stiffness, LAYER, True)
+    exact = blocks.exact[0]
+    expected = numeric_jacobian(force, x)
+    np.testing.assert_allclose(expected[:3, :3], exact, atol=1e-6)
+    np.testing.assert_allclose(expected[:3, 3:], -exact, atol=1e-6)
+    # the definite block drops only a compressed spring's negative sideways stiffness
+    eigenvalues = np.linalg.eigvalsh(blocks.definite[0])
+    assert eigenvalues.min() > -1e-12
+    if strain > 0:
+        np.testing.assert_allclose(blocks.definite[0], exact)
+    else:
+        assert np.linalg.eigvalsh(exact).min() < 0
+    # and the forces are the energy's downhill gradient
+    gradient = numeric_jacobian(
+        lambda y: np.full(1, spring_forces(y, pairs, rest, stiffness, LAYER, False)[1]), x
+    )
+    np.testing.assert_allclose(-gradient.ravel(), -force(x).ravel(), atol=1e-6)
+    assert energy > 0
+
+
+def _tilt() -> np.ndarray:
+    """A rotation, so that the spring lies along no axis."""
+    a, b = 0.4, 0.7
+    rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    rx = np.array([[1, 0, 0], [0, np.cos(b), -np.sin(b)], [0, np.sin(b), np.cos(b)]])
+    return rz @ rx
+
+
+def muscles():
+    rng = np.random.default_rng(3)
+    linear = LinearMuscle(
+        "linear", 0, 1, np.array([5.0, 1.0, -2.0]), np.zeros(3), 1.0, np.arange(4), rng.random(4)
+    )
+    sphincter = SphincterMuscle(
+        "sphincter", np.array([0.2, -0.1, 0.5]), 3.0, 1.5, np.arange(4), rng.random(4)
+    )
+    return linear, sphincter
+
+
+@pytest.mark.parametrize("which", [0, 1])
+@pytest.mark.parametrize("near", [False, True])  # the sphincter's core, where its pull fades
+def test_muscle_stiffness_and_energy_are_the_derivatives_of_its_pull(which, near):
+    muscle = muscles()[which]
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(4, 3)) * (0.2 if near else 2.0)
+    if near:
+        x[:, :2] += muscle.epicentre[:2] if which else 0.0
+    load = MuscleLoad([(muscle, 0.7)])
+    nodes, blocks = load.stiffness(x)
+    jacobian = numeric_jacobian(load.forces, x)
+    for node, block in zip(nodes, blocks, strict=True):
+        rows = slice(3 * node, 3 * node + 3)
+        np.testing.assert_allclose(jacobian[rows, rows], block, atol=1e-6)
+    gradient = numeric_jacobian(lambda y: np.full(1, load.energy(y)), x)
+    np.testing.assert_allclose(-gradient.ravel(), -load.forces(x).ravel(), atol=1e-6)
+
+
+def test_a_strongly_compressed_lattice_reaches_equilibrium():
+    # Half the zygomaticus on a 500-vertex head bunches the cheek: with the compressed springs'
+    # negative stiffness left out of the steps, this crept for 180 steps and did not converge.
+    parts, points, _ = head_inputs(500)
+    anatomy = build_anatomy(parts["skin"], points, eyes=[parts["eye_l"], parts["eye_r"]])
+    anatomy.solve({"zygomaticus_major_l": 0.5})
+    stats = anatomy.last_stats
+    assert stats.converged and stats.steps < 60
+    assert stats.residual < anatomy.params.solver.force_tolerance * anatomy.force_scale
