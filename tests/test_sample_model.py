@@ -34,7 +34,9 @@ def test_the_sample_model_is_built_from_the_sample_head(sample):
 def test_every_key_of_the_sample_is_what_the_report_vouches_for(sample):
     model, report = sample
     built = [k for k in report["keys"] if k["supported"]]
-    assert len(built) >= 60 and len(model.visemes) == 14 and len(model.expressions) == 6
+    # 59 since the lips have contact: raising the lower lip's outer points (57/58 +) now presses
+    # it into the upper lip and deflects it 21 degrees; pushing it back (16 -) became possible
+    assert len(built) >= 59 and len(model.visemes) == 14 and len(model.expressions) == 6
     for key in built:
         assert 0.85 <= key["ratio"] <= 1.15 and key["angle"] <= MAX_ANGLE, key
         assert key["inverted_triangles"] == key["inside_skull"] == key["inside_eyes"] == 0, key

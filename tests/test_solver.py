@@ -6,6 +6,7 @@ import pytest
 from anatomies import head_inputs
 
 from afm.builder import build_anatomy
+from afm.builder.lips import LipContact
 from afm.builder.muscles import LinearMuscle, MuscleLoad, SphincterMuscle
 from afm.builder.params import LayerParams
 from afm.builder.solver import spring_forces
@@ -101,3 +102,32 @@ def test_a_strongly_compressed_lattice_reaches_equilibrium():
     stats = anatomy.last_stats
     assert stats.converged and stats.steps < 60
     assert stats.residual < anatomy.params.solver.force_tolerance * anatomy.force_scale
+
+
+def test_lip_contact_pushes_only_where_the_lips_overlap():
+    contact = LipContact(np.array([[0, 1], [2, 3]]), 5.0, np.array([0.0, 1.0, 0.0]))
+    # pair (0, 1): the upper node 0.3 below the lower one; pair (2, 3): apart
+    x = np.array([[0.1, -0.3, 0.2], [0.0, 0.0, 0.0], [1.0, 0.5, 0.0], [1.0, 0.0, 0.1]])
+    forces, energy, blocks = contact.terms(x, contact.pairs, True)
+    assert energy == pytest.approx(0.5 * 5.0 * 0.3**2)
+    np.testing.assert_allclose(forces[0], [0.0, 1.5, 0.0])  # pushed up
+    np.testing.assert_allclose(forces[1], [0.0, -1.5, 0.0])  # pushed down
+    assert not forces[2:].any() and not blocks[1].any()
+    jacobian = numeric_jacobian(lambda y: contact.terms(y, contact.pairs, False)[0], x)
+    np.testing.assert_allclose(jacobian[:3, :3], blocks[0], atol=1e-6)
+    np.testing.assert_allclose(jacobian[:3, 3:6], -blocks[0], atol=1e-6)
+
+
+def test_lips_pressed_together_meet_and_do_not_pass():
+    parts, points, vertex_of = head_inputs(900)
+    anatomy = build_anatomy(parts["skin"], points, eyes=[parts["eye_l"], parts["eye_r"]])
+    assert anatomy.lip_contact is not None
+    moved = anatomy.solve({"orbicularis_oris": 0.6})
+    assert anatomy.last_stats.converged
+    x = anatomy.last_nodes
+    pairs = anatomy.lip_contact.pairs
+    gaps = (x[pairs[:, 0]] - x[pairs[:, 1]]) @ anatomy.lip_contact.up
+    # they meet (the mouth is shut), and overlap by no more than a small fraction of MW0
+    gap = moved[vertex_of["2.2"], 1] - moved[vertex_of["2.3"], 1]
+    assert gap < 0.1 * (points["2.2"][1] - points["2.3"][1])
+    assert gaps.min() > -0.01 * anatomy.fapu.MW0

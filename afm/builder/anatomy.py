@@ -16,6 +16,7 @@ import numpy as np
 
 from afm.builder import muscles as M
 from afm.builder.geometry import fit_sphere
+from afm.builder.lips import LipContact, lip_contact
 from afm.builder.params import BuilderParams
 from afm.builder.skull import Eyeball, Jaw, JawPose, below_the_bite, build_jaw
 from afm.builder.solver import (
@@ -74,6 +75,7 @@ class Anatomy:
     constraints: Constraints
     diagonal: np.ndarray  # (N,) mass term of the implicit step
     force_scale: float
+    lip_contact: LipContact | None = None
     skipped_muscles: dict[str, list[str]] = field(default_factory=dict)
     build_seconds: float = 0.0
     _systems: dict = field(default_factory=dict)
@@ -355,7 +357,12 @@ class Anatomy:
         system = self._systems.get(key)
         if system is None:
             system = DynamicSystem(
-                dynamic, self.n_nodes, self.springs.pairs, self.tets.nodes, self.diagonal
+                dynamic,
+                self.n_nodes,
+                self.springs.pairs,
+                self.tets.nodes,
+                self.diagonal,
+                self.lip_contact,
             )
             self._systems[key] = system
         return system
@@ -473,11 +480,8 @@ def build_anatomy(
     fapu = fapu or measure_fapu(points)
 
     # The lattice is built on the welded skin, with the mouth slit kept apart.
-    welded = weld(
-        skin.vertices,
-        skin.triangles,
-        sides=lip_sides(skin.vertices, skin.triangles, points, fapu.MW0),
-    )
+    sides = lip_sides(skin.vertices, skin.triangles, points, fapu.MW0)
+    welded = weld(skin.vertices, skin.triangles, sides=sides)
     triangles = welded.triangles
     triangles = triangles[
         (triangles[:, 0] != triangles[:, 1])
@@ -557,6 +561,12 @@ def build_anatomy(
         constraints=constraints,
         diagonal=diagonal,
         force_scale=force_scale,
+        lip_contact=lip_contact(
+            sides,
+            columns_of_vertices,
+            layers.positions[: layers.n_columns],
+            force_scale / float(np.median(springs.rest)),
+        ),
         skipped_muscles={k: v for k, v in lacking.items()},
     )
     anatomy.build_seconds = time.perf_counter() - start

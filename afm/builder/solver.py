@@ -32,6 +32,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from afm.builder.lips import LipContact
 from afm.builder.params import LayerParams, SolverParams
 
 
@@ -180,18 +181,34 @@ class Elements:
     tet_nodes: np.ndarray
     tet_rest: np.ndarray
     tet_modulus: np.ndarray
+    contact: LipContact | None = None
+    contact_pairs: np.ndarray | None = None  # the contact's pairs that touch the set
 
     def terms(self, x: np.ndarray, layer: LayerParams, blocks: bool):
-        """Internal forces (N, 3), elastic energy, and the springs' and tetrahedra's stiffness
-        blocks (for `DynamicSystem.matrix`) if asked, else None."""
+        """Internal forces (N, 3), elastic energy, and the springs' (the lip contact's pairs
+        after them) and tetrahedra's stiffness blocks (for `DynamicSystem.matrix`) if asked, else
+        None."""
         forces, energy, spring_blocks = spring_forces(
             x, self.pairs, self.rest, self.stiffness, layer, blocks
         )
         volume_forces, volume_energy, tet_blocks = volume_terms(
             x, self.tet_nodes, self.tet_rest, self.tet_modulus, blocks
         )
+        forces += volume_forces
+        energy += volume_energy
+        if self.contact is not None and len(self.contact_pairs):
+            contact_forces, contact_energy, contact_blocks = self.contact.terms(
+                x, self.contact_pairs, blocks
+            )
+            forces += contact_forces
+            energy += contact_energy
+            if blocks:
+                spring_blocks = SpringBlocks(
+                    np.concatenate([spring_blocks.exact, contact_blocks]),
+                    np.concatenate([spring_blocks.definite, contact_blocks]),
+                )
         stiffness = (spring_blocks, tet_blocks) if blocks else None
-        return forces + volume_forces, energy + volume_energy, stiffness
+        return forces, energy, stiffness
 
 
 class DynamicSystem:
@@ -204,9 +221,15 @@ class DynamicSystem:
         pairs: np.ndarray,
         tets: np.ndarray,
         diagonal: np.ndarray,
+        contact: LipContact | None = None,
     ) -> None:
         from scipy.sparse import coo_matrix
 
+        # The lip contact's pairs join the springs' in the pattern (after them, in order).
+        self.contact = contact
+        self.n_springs = len(pairs)
+        if contact is not None:
+            pairs = np.concatenate([pairs, contact.pairs])
         self.dynamic = np.asarray(dynamic, dtype=np.int64)
         self.local = np.full(n_nodes, -1, dtype=np.int64)
         self.local[self.dynamic] = np.arange(len(self.dynamic))
@@ -267,7 +290,11 @@ class DynamicSystem:
     def elements(self, springs, tets) -> Elements:
         """The lattice's springs and tetrahedra that touch this dynamic set (kept after first use)."""
         if self._elements is None:
-            s, t = self.springs, self.tets
+            t = self.tets
+            s = self.springs[self.springs < self.n_springs]
+            contact_pairs = None
+            if self.contact is not None:
+                contact_pairs = self.contact.pairs[self.springs[len(s) :] - self.n_springs]
             self._elements = Elements(
                 springs.pairs[s],
                 springs.rest[s],
@@ -275,6 +302,8 @@ class DynamicSystem:
                 tets.nodes[t],
                 tets.rest[t],
                 tets.modulus[t],
+                self.contact,
+                contact_pairs,
             )
         return self._elements
 
