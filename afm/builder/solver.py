@@ -461,7 +461,7 @@ def equilibrium(
 
     def state(x: np.ndarray, blocks: bool, held: np.ndarray) -> _State:
         """Positions put back onto the surfaces, the filtered residual and the active contacts,
-        the elastic energy, the muscle forces, and the stiffness blocks if asked."""
+        the potential energy, and the stiffness blocks if asked."""
         x = x.copy()
         nodes, points, normals = constraints.contacts(x, slack, dyn[held], reach)
         local = system.local[nodes]
@@ -502,14 +502,14 @@ def equilibrium(
             precondition = system.recent = factorise(_definite(system, blocks)).solve
             stats.refactorisations += 1
         dx = dx.reshape(-1, 3)
-        # Trust region: no node moves farther than a quarter of a typical spring in one step, so
+        # Trust region: no node moves farther than a typical spring's length in one step, so
         # a step cannot jump the lattice through itself (mass-spring prisms can invert).
         longest = float(np.linalg.norm(dx, axis=1).max()) if len(dx) else 0.0
         if longest > reach:
             dx *= reach / longest
-        # Backtracking on the energy (springs, volumes and the muscles' potential): the step
-        # solves a positive definite system, so it always points downhill, and a step that
-        # overshoots is halved until the energy falls enough. The first trial, usually taken,
+        # Backtracking on the energy (springs, volumes, lip contact and the muscles' potential):
+        # a truncated conjugate-gradient step points downhill, and a step that overshoots is
+        # halved until the energy falls enough. The first trial, usually taken,
         # also computes the blocks of the next step's matrix.
         slope = -float((now.residual * dx).sum())
         scale = 1.0
