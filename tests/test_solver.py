@@ -9,7 +9,7 @@ from afm.builder import build_anatomy
 from afm.builder.lips import LipContact
 from afm.builder.muscles import LinearMuscle, MuscleLoad, SphincterMuscle
 from afm.builder.params import LayerParams
-from afm.builder.solver import spring_forces
+from afm.builder.solver import pair_forces, spring_forces
 
 LAYER = LayerParams()
 
@@ -108,12 +108,17 @@ def test_lip_contact_pushes_only_where_the_lips_overlap():
     contact = LipContact(np.array([[0, 1], [2, 3]]), 5.0, np.array([0.0, 1.0, 0.0]))
     # pair (0, 1): the upper node 0.3 below the lower one; pair (2, 3): apart
     x = np.array([[0.1, -0.3, 0.2], [0.0, 0.0, 0.0], [1.0, 0.5, 0.0], [1.0, 0.0, 0.1]])
-    forces, energy, blocks = contact.terms(x, contact.pairs, True)
+    push, energy, blocks = contact.terms(x, contact.pairs, True)
+    forces = pair_forces(contact.pairs, push, len(x))
     assert energy == pytest.approx(0.5 * 5.0 * 0.3**2)
     np.testing.assert_allclose(forces[0], [0.0, 1.5, 0.0])  # pushed up
     np.testing.assert_allclose(forces[1], [0.0, -1.5, 0.0])  # pushed down
     assert not forces[2:].any() and not blocks[1].any()
-    jacobian = numeric_jacobian(lambda y: contact.terms(y, contact.pairs, False)[0], x)
+
+    def force(y):
+        return pair_forces(contact.pairs, contact.terms(y, contact.pairs, False)[0], len(y))
+
+    jacobian = numeric_jacobian(force, x)
     np.testing.assert_allclose(jacobian[:3, :3], blocks[0], atol=1e-6)
     np.testing.assert_allclose(jacobian[:3, 3:6], -blocks[0], atol=1e-6)
 

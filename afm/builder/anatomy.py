@@ -56,6 +56,10 @@ class MissingFeaturePoints(AFMError):
         super().__init__(f"missing feature points: {detail}")
 
 
+#: Dynamic-set systems (patterns and factorisations) an anatomy keeps besides the whole lattice's.
+KEPT_SYSTEMS = 8
+
+
 @dataclass
 class Anatomy:
     """A built anatomical model. Use `solve` to find the skin's equilibrium for a muscle and jaw
@@ -339,9 +343,7 @@ class Anatomy:
             _, _, rest_blocks = elements.terms(self.layers.positions, self.params.layers, True)
             springs_k, tets_k = rest_blocks
             system.factor(system.matrix(springs_k.definite, tets_k))
-        for name, contraction in contractions.items():
-            nodes, muscle_forces = self.muscles[name].forces(x, contraction)
-            np.add.at(forces, nodes, muscle_forces)
+        forces += M.MuscleLoad([(self.muscles[n], c) for n, c in contractions.items()]).forces(x)
         out = np.zeros_like(x)
         out[system.dynamic] = system._factor.solve(forces[system.dynamic].reshape(-1)).reshape(
             -1, 3
@@ -353,8 +355,12 @@ class Anatomy:
         return out
 
     def _system(self, dynamic: np.ndarray) -> DynamicSystem:
+        """The system of a dynamic set, kept for its next solve. Each holds one or two sparse
+        factorisations, and a build makes a new set for nearly every key (its guides), so only
+        the most recently used `KEPT_SYSTEMS` are kept, besides the whole lattice's (which every
+        linearised response uses)."""
         key = dynamic.tobytes()
-        system = self._systems.get(key)
+        system = self._systems.pop(key, None)
         if system is None:
             system = DynamicSystem(
                 dynamic,
@@ -364,7 +370,10 @@ class Anatomy:
                 self.diagonal,
                 self.lip_contact,
             )
-            self._systems[key] = system
+        self._systems[key] = system  # last = most recently used
+        whole = self.soft_nodes.tobytes()
+        for old in [k for k in self._systems if k not in (whole, key)][:-KEPT_SYSTEMS]:
+            del self._systems[old]
         return system
 
     def _adaptive_set(self, contractions: Mapping[str, float], jaw: JawPose) -> np.ndarray:

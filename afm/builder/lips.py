@@ -30,21 +30,17 @@ class LipContact:
     def terms(
         self, x: np.ndarray, pairs: np.ndarray, blocks: bool
     ) -> tuple[np.ndarray, float, np.ndarray | None]:
-        """Forces (N, 3), energy and (P, 3, 3) blocks of the contact on ``pairs`` (some of
-        `self.pairs`): energy 1/2 k min(gap, 0)^2, with gap the upper node's height over the lower."""
+        """Per pair of ``pairs`` (some of `self.pairs`): the (P, 3) force on its upper node (the
+        lower one takes the opposite), the energy 1/2 k min(gap, 0)^2 with gap the upper node's
+        height over the lower, and the (P, 3, 3) stiffness blocks if asked."""
         gap = (x[pairs[:, 0]] - x[pairs[:, 1]]) @ self.up
         overlap = np.minimum(gap, 0.0)
         energy = float(0.5 * self.stiffness * (overlap**2).sum())
-        push = -self.stiffness * overlap  # upwards on the upper node, downwards on the lower
-        forces = np.zeros_like(x)
-        for k in range(3):
-            forces[:, k] = np.bincount(
-                pairs[:, 0], weights=push * self.up[k], minlength=len(x)
-            ) - np.bincount(pairs[:, 1], weights=push * self.up[k], minlength=len(x))
+        push = (-self.stiffness * overlap)[:, None] * self.up  # upwards on the upper node
         if not blocks:
-            return forces, energy, None
+            return push, energy, None
         active = (gap < 0.0) * self.stiffness
-        return forces, energy, active[:, None, None] * np.outer(self.up, self.up)[None]
+        return push, energy, active[:, None, None] * np.outer(self.up, self.up)[None]
 
 
 def lip_contact(

@@ -117,12 +117,7 @@ def spring_forces(
     tension = stiffness * (below + layer.stiff_ratio * beyond)
     density = 0.5 * below**2 + threshold * beyond + 0.5 * layer.stiff_ratio * beyond**2
     energy = float((stiffness * rest * density).sum())
-    f = -tension[:, None] * u  # on the first node
-    forces = np.zeros_like(x)
-    for k in range(3):
-        forces[:, k] = np.bincount(pairs[:, 0], weights=f[:, k], minlength=len(x)) - np.bincount(
-            pairs[:, 1], weights=f[:, k], minlength=len(x)
-        )
+    forces = pair_forces(pairs, -tension[:, None] * u, len(x))
     if not blocks:
         return forces, energy, None
     slope = np.where(over, stiffness * layer.stiff_ratio, stiffness) / rest
@@ -133,6 +128,17 @@ def spring_forces(
     # has it, the positive semi-definite one (for factorisations) leaves it out.
     softening = np.minimum(geometric, 0.0)[:, None, None] * (np.eye(3) - outer)
     return forces, energy, SpringBlocks(block, block - softening)
+
+
+def pair_forces(pairs: np.ndarray, first: np.ndarray, n_nodes: int) -> np.ndarray:
+    """(N, 3) forces from (P, 3) forces on each pair's first node and their opposites on its
+    second."""
+    forces = np.empty((n_nodes, 3))
+    for k in range(3):
+        forces[:, k] = np.bincount(
+            pairs[:, 0], weights=first[:, k], minlength=n_nodes
+        ) - np.bincount(pairs[:, 1], weights=first[:, k], minlength=n_nodes)
+    return forces
 
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -197,10 +203,8 @@ class Elements:
         forces += volume_forces
         energy += volume_energy
         if self.contact is not None and len(self.contact_pairs):
-            contact_forces, contact_energy, contact_blocks = self.contact.terms(
-                x, self.contact_pairs, blocks
-            )
-            forces += contact_forces
+            push, contact_energy, contact_blocks = self.contact.terms(x, self.contact_pairs, blocks)
+            forces += pair_forces(self.contact_pairs, push, len(x))
             energy += contact_energy
             if blocks:
                 spring_blocks = SpringBlocks(
