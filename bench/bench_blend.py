@@ -7,6 +7,10 @@ the vertices (66 low-level FAPs, 14 visemes, 6 expressions + 2 extra keys), it p
 one frame through `Rig.positions` (weights from FAP values, the product, rigid parts, head rotation)
 and of a 1,000-frame `Rig.batch`, beside the baseline measured in the same run: a bare dense
 ``weights @ deltas`` over the same targets.
+
+One frame's product leaves out the 20 visemes and expressions (FAPs 1 and 2 put at most 4 of them
+to work in a frame, here 3) and adds those with a weight after it; that is why a frame at 50,000
+vertices beats the bare product over all 88 targets. The batch multiplies all of them.
 """
 
 from __future__ import annotations

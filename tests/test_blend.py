@@ -156,7 +156,8 @@ def test_one_key_is_value_over_reference_on_both_sides(reference):
     for value in (-2 * reference, -0.5 * reference, 0.25 * reference, 3 * reference):
         values = np.zeros(68)
         values[2] = value
-        assert rig.curves.weights(values)[0] == pytest.approx(value / reference)
+        weights = rig.weights(values[None], np.zeros((1, 4)), np.zeros((1, 6)))
+        assert weights[0, 0] == pytest.approx(value / reference)
         moved = rig.positions(values, np.zeros(4, np.int64), np.zeros(6, np.int64))
         np.testing.assert_allclose(
             moved[4] - rig.neutral[4], np.array([1.0, 2.0, 3.0]) * value / reference, rtol=1e-5
@@ -271,3 +272,16 @@ def test_live_mode_follows_pushed_frames_and_holds():
     assert pose.index == 4
     with pytest.raises(KeyError):
         live.push({"no_such_fap": 1})
+
+
+def test_one_frame_takes_any_integer_records_and_checks_shapes():
+    model = random_model(3)
+    rig = Rig(model)
+    values, viseme, expression = random_frames(model, np.random.default_rng(7), 1)
+    expected = rig.positions(values[0], viseme[0], expression[0])
+    narrow = rig.positions(values[0], viseme[0].astype(np.int32), expression[0].astype(np.int32))
+    np.testing.assert_array_equal(narrow, expected)
+    with pytest.raises(ValueError, match=r"\(N, 68\)"):
+        rig.positions(values[0, :60], viseme[0], expression[0])
+    with pytest.raises(ValueError, match=r"\(N, 68\)"):
+        rig.batch(values, viseme[:, :3], expression)
