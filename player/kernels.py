@@ -7,8 +7,10 @@ twice the product's time at 2,000 vertices, and the transposition of coordinate-
 (V, 3) rows ran at a fraction of memory speed. numba compiles these loops (cached on disk after
 the first run; ``nogil``, so host threads pose frames in parallel).
 
-Every function takes N frames, so one frame and a batch share the same code. Callers pass the
-dtypes named below; indices inside come from tables `Rig` built, and selects outside their range
+Every function takes N frames, so one frame and a batch share the same code. One frame's product
+stops before the visemes and expressions (FAPs 1 and 2 put at most 4 of the 20 to work), and
+`pose` adds those with a weight: a BLAS call over rows without weight costs more than that. Callers
+pass the dtypes named below; indices inside come from tables `Rig` built, and selects outside their range
 add nothing (the decoder has already rejected them in a stream).
 """
 
@@ -43,9 +45,8 @@ def frame_weights(
     the low-level keys', then the visemes' and expressions'.
 
     values (N, 68) float64; viseme (N, 4) and expression (N, 6) int64 records (for one frame, 1-D
-    arrays will do); column, first, xp,
-    fp: `KeyCurves`; high_row (20,) int64: the row of visemes 1..14 then expressions 1..6, -1 where
-    the model has none.
+    arrays will do); column, first, xp, fp: `KeyCurves`; high_row (20,) int64: the row of visemes
+    1..14 then expressions 1..6, -1 where the model has none.
     """
     n = out.shape[0]
     if values.size != 68 * n or viseme.size != 4 * n or expression.size != 6 * n:
@@ -64,24 +65,9 @@ def frame_weights(
         blend = viseme[f, 2] / 63.0
         _add(out, f, high_row, viseme[f, 0], NUM_VISEMES, 0, blend)
         _add(out, f, high_row, viseme[f, 1], NUM_VISEMES, 0, 1.0 - blend)
-        _add(
-            out,
-            f,
-            high_row,
-            expression[f, 0],
-            NUM_EXPRESSIONS,
-            NUM_VISEMES,
-            expression[f, 1] / 63.0,
-        )
-        _add(
-            out,
-            f,
-            high_row,
-            expression[f, 2],
-            NUM_EXPRESSIONS,
-            NUM_VISEMES,
-            expression[f, 3] / 63.0,
-        )
+        for select in (0, 2):  # the two expressions, each with its intensity after it
+            weight = expression[f, select + 1] / 63.0
+            _add(out, f, high_row, expression[f, select], NUM_EXPRESSIONS, NUM_VISEMES, weight)
 
 
 @_compiled
@@ -119,9 +105,10 @@ def pose(
 ) -> None:
     """Write (N, V, 3) float32 ``out`` from (N, 3V) float32 coordinate-major morphed positions.
 
-    The product left out morph rows ``first_extra`` onwards of (R, 3V) ``rows``: those with a weight
-    (N, R) other than 0 are added to ``flat`` first. part_rows (P, 2) int64: each part's first and end vertex. channel_index (C, 3) int64: FAP
-    column, part, 1 to rotate / 0 to translate, in the model's order. channel_float (C, 7)
+    The product left out morph rows ``first_extra`` onwards of (R, 3V) ``rows`` (a batch leaves
+    out none: ``first_extra`` = R); those with a weight (N, R) other than 0 are added to ``flat``
+    first. part_rows (P, 2) int64: each part's first and end vertex. channel_index (C, 3) int64:
+    FAP column, part, 1 to rotate / 0 to translate, in the model's order. channel_float (C, 7)
     float64: axis, pivot, amount per FAP unit. head (5,) float64: pivot, 1 if the model turns its
     head, the radians of one angle unit. Each part's channels (in order) and then the head
     rotation compose into one affine map, so every vertex is read and written once.
