@@ -98,7 +98,8 @@ class Rig:
 
     ``part_slices`` gives each part's rows in the stacked (V, 3) positions (parts in model order).
     Inside, morph rows are coordinate-major (3V: the x of every vertex, then the y's, then the
-    z's), so that the posing kernel reads each coordinate as one contiguous run.
+    z's), so that the posing kernel reads each coordinate as one contiguous run. ``key_names``
+    names the low-level keys, (FAP, reference), in the order of `weights`' first columns.
     """
 
     def __init__(self, model: AnimatableFaceModel) -> None:
@@ -115,10 +116,9 @@ class Rig:
         targets = [k for number in sorted(model.fap_targets) for k in model.fap_targets[number]]
         high = [model.visemes.get(v) for v in range(1, NUM_VISEMES + 1)]
         high += [model.expressions.get(e) for e in range(1, NUM_EXPRESSIONS + 1)]
-        self.high_level_present = np.array([t is not None for t in high])
+        present = np.array([t is not None for t in high])
         # Where visemes 1..14 then expressions 1..6 sit among the weights (-1: not in the model).
-        row = len(targets) + np.cumsum(self.high_level_present)
-        high_level_row = np.where(self.high_level_present, row, -1).astype(np.int64)
+        high_level_row = np.where(present, len(targets) + np.cumsum(present), -1).astype(np.int64)
         rows = targets + [t for t in high if t is not None]
         # One dense float32 row per target (3V columns, coordinate-major): the neutral face first
         # (its weight is always 1), the low-level keys, then visemes and expressions. Dense beats
@@ -156,10 +156,25 @@ class Rig:
     def weights(self, values: np.ndarray, viseme: np.ndarray, expression: np.ndarray) -> np.ndarray:
         """(N, targets) float32 weights for N frames of held FAP values (N, 68) and records (N, 4),
         (N, 6)."""
-        values, viseme, expression = _frames(values, viseme, expression)
-        out = np.empty((len(values), len(self._rows)), np.float32)
-        kernels.frame_weights(values, viseme, expression, *self._weight_tables, out)
-        return out[:, 1:]
+        return self._weights(*_frames(values, viseme, expression))[:, 1:]
+
+    def _weights(
+        self,
+        values: np.ndarray,
+        viseme: np.ndarray,
+        expression: np.ndarray,
+        out: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """(N, rows) float32 weights of every morph row, the neutral face's 1 first (into ``out``
+        when given)."""
+        if out is None:
+            out = np.empty((len(values), len(self._rows)), np.float32)
+        try:
+            kernels.frame_weights(values, viseme, expression, *self._weight_tables, out)
+        except ValueError as error:
+            shapes = f"{values.shape}, {viseme.shape}, {expression.shape}"
+            raise ValueError(f"{error}; got {shapes}") from None
+        return out
 
     def positions(
         self, values: np.ndarray, viseme: np.ndarray, expression: np.ndarray
@@ -170,11 +185,11 @@ class Rig:
         neutral face is a row of weight 1), with this thread's kept rows for both, and the
         kernels check the shapes.
         """
-        values = np.asarray(values, np.float64)
-        viseme = np.asarray(viseme, np.int64)
-        expression = np.asarray(expression, np.int64)
+        values = np.ascontiguousarray(values, np.float64)
+        viseme = np.ascontiguousarray(viseme, np.int64)
+        expression = np.ascontiguousarray(expression, np.int64)
         weights, weights_low, flat = self._frame_rows()
-        kernels.frame_weights(values, viseme, expression, *self._weight_tables, weights)
+        self._weights(values, viseme, expression, weights)
         # (np.dot with out= costs 2.5 us more than matmul here)
         np.matmul(weights_low, self._low_rows, out=flat)
         out = np.empty((self.n_vertices, 3), np.float32)
@@ -184,10 +199,9 @@ class Rig:
     def batch(self, values: np.ndarray, viseme: np.ndarray, expression: np.ndarray) -> np.ndarray:
         """(N, V, 3) float32 positions for N frames: one matrix product for the morphs."""
         values, viseme, expression = _frames(values, viseme, expression)
-        weights = np.empty((len(values), len(self._rows)), np.float32)
-        kernels.frame_weights(values, viseme, expression, *self._weight_tables, weights)
-        out = np.empty((len(values), self.n_vertices, 3), np.float32)
+        weights = self._weights(values, viseme, expression)
         flat = weights @ self._rows
+        out = np.empty((len(values), self.n_vertices, 3), np.float32)
         kernels.pose(flat, values, weights, self._rows, len(self._rows), *self._pose_tables, out)
         return out
 

@@ -285,3 +285,14 @@ def test_one_frame_takes_any_integer_records_and_checks_shapes():
         rig.positions(values[0, :60], viseme[0], expression[0])
     with pytest.raises(ValueError, match=r"\(N, 68\)"):
         rig.batch(values, viseme[:, :3], expression)
+
+
+def test_one_frame_from_a_strided_view():
+    model = random_model(4)
+    rig = Rig(model)
+    values, viseme, expression = random_frames(model, np.random.default_rng(8), 3)
+    columns = np.asfortranarray(values)  # rows of a Fortran array are strided views
+    np.testing.assert_array_equal(
+        rig.positions(columns[1], viseme[1], expression[1]),
+        rig.positions(values[1], viseme[1], expression[1]),
+    )
