@@ -60,7 +60,7 @@ def load(
         raise AFMFormatError(f"cannot read: {error.strerror}", filename) from None
     try:
         archive = zipfile.ZipFile(io.BytesIO(data))
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as error:
+    except _afm_v1.ARCHIVE_ERRORS as error:  # a damaged central directory raises any of these
         raise AFMFormatError(
             f"not an .afm file (not a readable zip archive: {error})", filename
         ) from None

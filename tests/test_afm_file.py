@@ -204,6 +204,16 @@ def test_error_names_the_file(tmp_path):
 BASE = saved(random_model(9, n_skin=40, n_eye=10))
 
 
+def test_archive_needing_an_unknown_zip_version_is_a_format_error():
+    # A damaged "version needed to extract" in the central directory: zipfile raises
+    # NotImplementedError while opening the archive (found by the mutation test below).
+    data = bytearray(BASE)
+    directory = data.rfind(b"PK\x01\x02")  # the last central directory entry
+    data[directory + 6] = 64  # version needed: 6.4
+    with pytest.raises(AFMFormatError, match="not an .afm file"):
+        load_bytes(bytes(data))
+
+
 @given(
     st.lists(st.tuples(st.integers(0, len(BASE) - 1), st.integers(0, 255)), min_size=1, max_size=8)
 )
