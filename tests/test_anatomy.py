@@ -24,7 +24,7 @@ def test_lattice_at_rest_is_in_equilibrium(face):
     forces, _, _ = spring_forces(
         x, springs.pairs, springs.rest, springs.stiffness, anatomy.params.layers, False
     )
-    volume, energy, _ = volume_terms(x, tets.nodes, tets.rest, tets.modulus, False)
+    volume, energy = volume_terms(x, tets.nodes, tets.rest, tets.modulus)
     assert np.abs(forces).max() < 1e-9 * anatomy.force_scale
     assert np.abs(volume).max() < 1e-9 * anatomy.force_scale and energy < 1e-12
     assert len(anatomy.inside_skull(x)) == 0 and len(anatomy.inside_eyes(x)) == 0

@@ -1,6 +1,8 @@
 """The equilibrium solver's derivatives, checked against finite differences, and its convergence
 on a strongly compressed lattice."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from anatomies import head_inputs
@@ -9,7 +11,7 @@ from afm.builder import build_anatomy
 from afm.builder.lips import LipContact
 from afm.builder.muscles import LinearMuscle, MuscleLoad, SphincterMuscle
 from afm.builder.params import LayerParams
-from afm.builder.solver import pair_forces, spring_forces
+from afm.builder.solver import DynamicSystem, pair_forces, spring_forces
 
 LAYER = LayerParams()
 
@@ -54,6 +56,40 @@ def test_spring_block_is_the_derivative_of_its_force(strain):
     )
     np.testing.assert_allclose(-gradient.ravel(), -force(x).ravel(), atol=1e-6)
     assert energy > 0
+
+
+def test_assembled_matrix_is_the_derivative_of_the_forces():
+    # Three strained springs and a tetrahedron over five nodes, one node outside the dynamic set:
+    # the matrix that the kernels assemble at their slots is -d force / d x of the four others.
+    # (The tetrahedron's blocks are Gauss-Newton ones, exact where its volume is at rest.)
+    rng = np.random.default_rng(7)
+    x = rng.normal(size=(5, 3))
+    pairs = np.array([[0, 1], [1, 2], [3, 4]])
+    rest = np.linalg.norm(x[pairs[:, 0]] - x[pairs[:, 1]], axis=1) * np.array([0.7, 1.1, 1.3])
+    stiffness = np.array([2.0, 3.0, 1.5])
+    nodes = np.array([[0, 1, 2, 3]])
+    e = x[nodes[0, 1:]] - x[nodes[0, 0]]
+    volume = np.array([np.dot(e[0], np.cross(e[1], e[2])) / 6.0])
+    springs = SimpleNamespace(pairs=pairs, rest=rest, stiffness=stiffness)
+    tets = SimpleNamespace(nodes=nodes, rest=volume, modulus=np.array([4.0]))
+    dynamic = np.array([0, 1, 2, 3])
+    system = DynamicSystem(dynamic, 5, pairs, nodes, np.ones(5))
+    elements = system.elements(springs, tets)
+
+    def force(y):
+        return elements.terms(y, LAYER, False)[0][dynamic]
+
+    def moved(y_dynamic):
+        y = x.copy()
+        y[dynamic] = y_dynamic
+        return force(y)
+
+    stiffness_data = elements.terms(x, LAYER, True)[2]
+    matrix = system.matrix(stiffness_data.exact, mass=0.0).toarray()
+    np.testing.assert_allclose(matrix, numeric_jacobian(moved, x[dynamic]), atol=1e-6)
+    definite = system.matrix(stiffness_data.definite, mass=0.0).toarray()
+    assert np.linalg.eigvalsh(definite).min() > -1e-9  # the first spring is compressed
+    assert np.linalg.eigvalsh(matrix).min() < -1e-9
 
 
 def _tilt() -> np.ndarray:

@@ -340,9 +340,8 @@ class Anatomy:
         elements = system.elements(self.springs, self.tets)
         forces, _, _ = elements.terms(x, self.params.layers, False)
         if system._factor is None:
-            _, _, rest_blocks = elements.terms(self.layers.positions, self.params.layers, True)
-            springs_k, tets_k = rest_blocks
-            system.factor(system.matrix(springs_k.definite, tets_k))
+            _, _, rest_stiffness = elements.terms(self.layers.positions, self.params.layers, True)
+            system.factor(system.matrix(rest_stiffness.definite))
         forces += M.MuscleLoad([(self.muscles[n], c) for n, c in contractions.items()]).forces(x)
         out = np.zeros_like(x)
         out[system.dynamic] = system._factor.solve(forces[system.dynamic].reshape(-1)).reshape(

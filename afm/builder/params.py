@@ -87,6 +87,12 @@ class SolverParams:
     time_step: float = 1.0
     #: Mass-proportional damping (1/s).
     damping: float = 1.0
+    #: Pseudo-transient continuation: the implicit step's mass and damping terms shrink in
+    #: proportion to the residual force from one step to the next (switched evolution
+    #: relaxation, Kelley and Keyes 1998), down to this fraction of their first value. Far from
+    #: equilibrium they keep a step small and definite; near it they would slow the lattice's
+    #: softest modes (the mass term is comparable to their stiffness) to hundreds of steps.
+    smallest_mass_term: float = 1e-3
     #: Equilibrium: largest residual force, relative to the force a unit strain makes on a typical
     #: spring, and largest step, as a fraction of MW0.
     force_tolerance: float = 5e-3
@@ -96,9 +102,12 @@ class SolverParams:
     #: and gives up (reporting that it did not converge) after this many steps in all.
     max_increments: int = 8
     max_total_steps: int = 150
-    #: Conjugate-gradient iterations per step, and their relative tolerance.
+    #: Conjugate-gradient iterations per step, and their relative tolerance. Each step is a
+    #: Newton step, so its linear system needs solving only well enough to reduce the residual
+    #: (an inexact Newton method, Dembo, Eisenstat and Steihaug 1982): 1e-2 takes as many steps as
+    #: 1e-8 with a third of the iterations.
     cg_iterations: int = 30
-    cg_tolerance: float = 1e-8
+    cg_tolerance: float = 1e-2
     #: When a solve needs this many iterations, the system has drifted from the factorised one:
     #: factorise the current matrix for the steps that remain. (The factorisation leaves out the
     #: compressed springs' negative stiffness, so even a fresh one needs several iterations on a

@@ -5,23 +5,27 @@ Newton step on static equilibrium:
 
     (M / h^2 + c M / h + K(x)) dx = f(x)
 
-with f the spring, volume and muscle forces and K = -df/dx their stiffness. K is the exact
-Hessian of the springs, with the negative sideways stiffness of a compressed spring that
-Baraff and Witkin drop to keep K definite: without it, a strongly compressed lattice (a mouth
-pursed by the orbicularis oris, a cheek bunched by the zygomaticus) creeps towards its
-equilibrium along the buckling direction for hundreds of steps instead of reaching it in tens.
-Where K has negative curvature the conjugate gradients stop early (Steihaug's truncated CG), and
-the trust region and the line search keep each step downhill. Only the nodes of a dynamic set
-move; every other node keeps its position. Constraints are filters, as in Baraff and Witkin's
-modified conjugate gradients: a node on the skull or an eyeball may slide along the surface but
-not move into it, and a fixed node does not move at all.
+with f the spring, volume and muscle forces and K = -df/dx their stiffness. The mass terms
+shrink as the residual falls (pseudo-transient continuation: the time step grows towards a pure
+Newton step near equilibrium, where the mass term would otherwise hold the lattice's softest
+modes back for dozens of steps), and each linear system is solved only as well as a Newton step
+needs (inexact Newton). K is the exact Hessian of the springs, with the negative sideways
+stiffness of a compressed spring that Baraff and Witkin drop to keep K definite: without it, a
+strongly compressed lattice (a mouth pursed by the orbicularis oris, a cheek bunched by the
+zygomaticus) creeps towards its equilibrium along the buckling direction for hundreds of steps
+instead of reaching it in tens. Where K has negative curvature the conjugate gradients stop
+early (Steihaug's truncated CG), and the trust region and the line search keep each step
+downhill. Only the nodes of a dynamic set move; every other node keeps its position. Constraints
+are filters, as in Baraff and Witkin's modified conjugate gradients: a node on the skull or an
+eyeball may slide along the surface but not move into it, and a fixed node does not move at all.
 
 Each step's linear system is solved by one preconditioned conjugate-gradient solve on a scipy
-sparse matrix. The preconditioner is an exact factorisation of the definite part of the dynamic
-set's matrix (without the compressed springs' negative term), at rest first, computed once per
-dynamic set and reused: with the same lattice and small strains the system changes little from
-one solve to the next, so conjugate gradients need a handful of iterations, and a whole face is
-dozens of cheap solves rather than dozens of simulations.
+sparse matrix, which the compiled kernels of `assembly` fill from the elements. The
+preconditioner is an exact factorisation of the definite part of the dynamic set's matrix
+(without the compressed springs' negative term), at rest first, computed once per dynamic set
+and reused: with the same lattice and small strains the system changes little from one solve to
+the next, so conjugate gradients need a handful of iterations, and a whole face is dozens of
+cheap solves rather than dozens of simulations.
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from afm.builder.assembly import add_pair_blocks, spring_terms, tetrahedron_terms
 from afm.builder.lips import LipContact
 from afm.builder.params import LayerParams, SolverParams
 
@@ -83,9 +88,9 @@ class Constraints:
         return np.concatenate(nodes), np.concatenate(points), np.concatenate(normals)
 
 
-class SpringBlocks(NamedTuple):
-    """Each spring's 3x3 stiffness block: exact, and without a compressed spring's negative
-    sideways stiffness (positive semi-definite)."""
+class Stiffness(NamedTuple):
+    """The elements' stiffness as BSR data (B, 9) of a dynamic set's matrix pattern: exact, and
+    without a compressed spring's negative sideways stiffness (positive semi-definite)."""
 
     exact: np.ndarray
     definite: np.ndarray
@@ -98,36 +103,50 @@ def spring_forces(
     stiffness: np.ndarray,
     layer: LayerParams,
     blocks: bool,
-) -> tuple[np.ndarray, float, SpringBlocks | None]:
-    """Forces (N, 3) and elastic energy of biphasic springs, and each spring's 3x3 stiffness
-    block if asked.
-
-    Force along a spring: k * strain below the strain threshold, and k * ratio past it (paper
-    Fig. 2a); compression is linear. The energy is rest length x the integral of that force
-    over strain.
-    """
-    d = x[pairs[:, 0]] - x[pairs[:, 1]]
-    length = np.sqrt(np.einsum("ij,ij->i", d, d))
-    u = d / np.maximum(length, 1e-12)[:, None]
-    strain = (length - rest) / rest
-    threshold = layer.strain_threshold
-    over = strain > threshold
-    beyond = np.maximum(strain - threshold, 0.0)
-    below = np.minimum(strain, threshold)
-    tension = stiffness * (below + layer.stiff_ratio * beyond)
-    density = 0.5 * below**2 + threshold * beyond + 0.5 * layer.stiff_ratio * beyond**2
-    energy = float((stiffness * rest * density).sum())
-    forces = pair_forces(pairs, -tension[:, None] * u, len(x))
+) -> tuple[np.ndarray, float, Stiffness | None]:
+    """Forces (N, 3) and elastic energy of biphasic springs (`assembly.spring_terms`), and each
+    spring's own 3x3 stiffness block (S, 3, 3) if asked (for tests and inspection; the solver
+    assembles its matrices directly)."""
+    n = len(pairs)
+    slots = np.full((n, 4), -1, np.int64)
+    slots[:, 0] = np.arange(n)  # each spring's a-a block in a slot of its own
+    forces = np.zeros((len(x), 3))
+    data = (np.zeros((n if blocks else 0, 9)) for _ in range(2))
+    exact, definite = data
+    energy = spring_terms(
+        np.ascontiguousarray(x, dtype=np.float64),
+        np.ascontiguousarray(pairs, dtype=np.int64),
+        np.ascontiguousarray(rest, dtype=np.float64),
+        np.ascontiguousarray(stiffness, dtype=np.float64),
+        layer.strain_threshold,
+        layer.stiff_ratio,
+        slots,
+        forces,
+        exact,
+        definite,
+    )
     if not blocks:
         return forces, energy, None
-    slope = np.where(over, stiffness * layer.stiff_ratio, stiffness) / rest
-    geometric = tension / np.maximum(length, 1e-12)
-    outer = u[:, :, None] * u[:, None, :]
-    block = (slope - geometric)[:, None, None] * outer + geometric[:, None, None] * np.eye(3)
-    # A compressed spring's sideways stiffness is negative (it would buckle): the exact block
-    # has it, the positive semi-definite one (for factorisations) leaves it out.
-    softening = np.minimum(geometric, 0.0)[:, None, None] * (np.eye(3) - outer)
-    return forces, energy, SpringBlocks(block, block - softening)
+    return forces, energy, Stiffness(exact.reshape(-1, 3, 3), definite.reshape(-1, 3, 3))
+
+
+def volume_terms(
+    x: np.ndarray, nodes: np.ndarray, rest: np.ndarray, modulus: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """Forces (N, 3) and energy of the volume penalty on tetrahedra (`assembly.tetrahedron_terms`)."""
+    forces = np.zeros((len(x), 3))
+    none = np.zeros((0, 9))
+    energy = tetrahedron_terms(
+        np.ascontiguousarray(x, dtype=np.float64),
+        np.ascontiguousarray(nodes, dtype=np.int64),
+        np.ascontiguousarray(rest, dtype=np.float64),
+        np.ascontiguousarray(modulus, dtype=np.float64),
+        np.zeros((0, 16), np.int64),
+        forces,
+        none,
+        none,
+    )
+    return forces, energy
 
 
 def pair_forces(pairs: np.ndarray, first: np.ndarray, n_nodes: int) -> np.ndarray:
@@ -141,78 +160,63 @@ def pair_forces(pairs: np.ndarray, first: np.ndarray, n_nodes: int) -> np.ndarra
     return forces
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (K, 3) arrays (np.cross spends more on checks than on this)."""
-    out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
-
-
-def volume_terms(
-    x: np.ndarray, nodes: np.ndarray, rest: np.ndarray, modulus: np.ndarray, blocks: bool
-) -> tuple[np.ndarray, float, np.ndarray | None]:
-    """Forces (N, 3), energy and (K, 4, 4, 3, 3) Gauss-Newton blocks of the volume penalty
-    1/2 k (V - V0)^2 / |V0| on each tetrahedron."""
-    p = x[nodes]
-    e1, e2, e3 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
-    g = np.empty_like(p)
-    g[:, 1] = _cross(e2, e3) / 6.0
-    g[:, 2] = _cross(e3, e1) / 6.0
-    g[:, 3] = _cross(e1, e2) / 6.0
-    g[:, 0] = -(g[:, 1] + g[:, 2] + g[:, 3])
-    volume = np.einsum("ij,ij->i", e1, g[:, 1])
-    scale = modulus / np.abs(rest)
-    change = volume - rest
-    energy = float(0.5 * (scale * change**2).sum())
-    push = -(scale * change)[:, None, None] * g
-    forces = np.zeros_like(x)
-    for k in range(3):
-        forces[:, k] = np.bincount(nodes.ravel(), weights=push[:, :, k].ravel(), minlength=len(x))
-    if not blocks:
-        return forces, energy, None
-    root = np.sqrt(scale)[:, None, None] * g  # scale g_i g_j^T in one product
-    block = root[:, :, None, :, None] * root[:, None, :, None, :]
-    return forces, energy, block
-
-
 @dataclass(frozen=True)
 class Elements:
-    """The springs and tetrahedra that touch one dynamic set, sliced out of the lattice once."""
+    """The springs and tetrahedra that touch one dynamic set, sliced out of the lattice once,
+    with the slots of their blocks in the set's matrix (`assembly`)."""
 
     pairs: np.ndarray
     rest: np.ndarray
     stiffness: np.ndarray
+    spring_slots: np.ndarray  # (S, 4)
     tet_nodes: np.ndarray
     tet_rest: np.ndarray
     tet_modulus: np.ndarray
+    tet_slots: np.ndarray  # (T, 16)
+    n_blocks: int
     contact: LipContact | None = None
     contact_pairs: np.ndarray | None = None  # the contact's pairs that touch the set
+    contact_slots: np.ndarray | None = None
 
-    def terms(self, x: np.ndarray, layer: LayerParams, blocks: bool):
-        """Internal forces (N, 3), elastic energy, and the springs' (the lip contact's pairs
-        after them) and tetrahedra's stiffness blocks (for `DynamicSystem.matrix`) if asked, else
-        None."""
-        forces, energy, spring_blocks = spring_forces(
-            x, self.pairs, self.rest, self.stiffness, layer, blocks
+    def terms(
+        self, x: np.ndarray, layer: LayerParams, blocks: bool
+    ) -> tuple[np.ndarray, float, Stiffness | None]:
+        """Internal forces (N, 3) and elastic energy of the springs, tetrahedra and lip contact,
+        and their `Stiffness` in the set's matrix pattern if asked, else None."""
+        forces = np.zeros((len(x), 3))
+        rows = self.n_blocks if blocks else 0
+        exact, definite = np.zeros((rows, 9)), np.zeros((rows, 9))
+        energy = spring_terms(
+            x,
+            self.pairs,
+            self.rest,
+            self.stiffness,
+            layer.strain_threshold,
+            layer.stiff_ratio,
+            self.spring_slots,
+            forces,
+            exact,
+            definite,
         )
-        volume_forces, volume_energy, tet_blocks = volume_terms(
-            x, self.tet_nodes, self.tet_rest, self.tet_modulus, blocks
+        energy += tetrahedron_terms(
+            x,
+            self.tet_nodes,
+            self.tet_rest,
+            self.tet_modulus,
+            self.tet_slots,
+            forces,
+            exact,
+            definite,
         )
-        forces += volume_forces
-        energy += volume_energy
         if self.contact is not None and len(self.contact_pairs):
             push, contact_energy, contact_blocks = self.contact.terms(x, self.contact_pairs, blocks)
             forces += pair_forces(self.contact_pairs, push, len(x))
             energy += contact_energy
             if blocks:
-                spring_blocks = SpringBlocks(
-                    np.concatenate([spring_blocks.exact, contact_blocks]),
-                    np.concatenate([spring_blocks.definite, contact_blocks]),
+                add_pair_blocks(
+                    self.contact_slots, np.ascontiguousarray(contact_blocks), exact, definite
                 )
-        stiffness = (spring_blocks, tet_blocks) if blocks else None
-        return forces, energy, stiffness
+        return forces, energy, Stiffness(exact, definite) if blocks else None
 
 
 class DynamicSystem:
@@ -261,27 +265,11 @@ class DynamicSystem:
             ok = (r >= 0) & (c >= 0)
             return np.where(ok, np.searchsorted(keys, np.maximum(r, 0) * n + np.maximum(c, 0)), -1)
 
-        # One sparse matrix scatters every element block into the BSR data: +K on both diagonals
-        # and -K off them for a spring, g_i g_j^T for each pair of a tetrahedron's nodes.
-        n_springs, n_tets = len(self.springs), len(self.tets)
-        spring_index = np.arange(n_springs)
-        contributions = [
-            (slot(la, la), spring_index, 1.0),
-            (slot(lb, lb), spring_index, 1.0),
-            (np.where(both, slot(la, lb), -1), spring_index, -1.0),
-            (np.where(both, slot(lb, la), -1), spring_index, -1.0),
-            (slot(tet_rows, tet_cols).ravel(), n_springs + np.arange(n_tets * 16), 1.0),
-        ]
-        targets, sources, signs = [], [], []
-        for target, source, sign in contributions:
-            used = target >= 0
-            targets.append(target[used])
-            sources.append(source[used])
-            signs.append(np.full(int(used.sum()), sign))
-        self.scatter = coo_matrix(
-            (np.concatenate(signs), (np.concatenate(targets), np.concatenate(sources))),
-            shape=(len(keys), n_springs + 16 * n_tets),
-        ).tocsr()
+        # Where each element's blocks go in the BSR data (`assembly`).
+        self.spring_slots = np.column_stack(
+            [slot(la, la), slot(lb, lb), slot(la, lb), slot(lb, la)]
+        )
+        self.tet_slots = slot(tet_rows, tet_cols)
         self.diagonal_slots = slot(np.arange(n), np.arange(n))
         self.diagonal = diagonal[self.dynamic]  # the mass term, per node
         self.n_blocks = len(keys)
@@ -295,38 +283,41 @@ class DynamicSystem:
         """The lattice's springs and tetrahedra that touch this dynamic set (kept after first use)."""
         if self._elements is None:
             t = self.tets
-            s = self.springs[self.springs < self.n_springs]
+            lattice = self.springs < self.n_springs
+            s = self.springs[lattice]
             contact_pairs = None
             if self.contact is not None:
-                contact_pairs = self.contact.pairs[self.springs[len(s) :] - self.n_springs]
+                contact_pairs = self.contact.pairs[self.springs[~lattice] - self.n_springs]
             self._elements = Elements(
                 springs.pairs[s],
                 springs.rest[s],
                 springs.stiffness[s],
+                self.spring_slots[lattice],
                 tets.nodes[t],
                 tets.rest[t],
                 tets.modulus[t],
+                self.tet_slots,
+                self.n_blocks,
                 self.contact,
                 contact_pairs,
+                self.spring_slots[~lattice],
             )
         return self._elements
 
     def matrix(
         self,
-        blocks: np.ndarray,
-        tet_blocks: np.ndarray,
+        data: np.ndarray,
         node_blocks: tuple[np.ndarray, np.ndarray] | None = None,
+        mass: float = 1.0,
     ):
-        """The BSR system matrix from the blocks of the springs in ``self.springs`` and of the
-        tetrahedra in ``self.tets``, plus ``node_blocks`` (nodes, (n, 3, 3)) on the diagonal
-        (the muscles' stiffness; nodes outside the dynamic set are left out)."""
+        """The BSR system matrix from the elements' ``data`` (one of a `Stiffness`'s), plus
+        ``node_blocks`` (nodes, (n, 3, 3)) on the diagonal (the muscles' stiffness; nodes outside
+        the dynamic set are left out), plus ``mass`` x the mass term."""
         from scipy.sparse import bsr_matrix
 
-        flat = np.concatenate([blocks.reshape(-1, 9), tet_blocks.reshape(-1, 9)])
-        data = self.scatter @ flat
-        data[self.diagonal_slots, 0] += self.diagonal
-        data[self.diagonal_slots, 4] += self.diagonal
-        data[self.diagonal_slots, 8] += self.diagonal
+        data = data.copy()
+        for k in (0, 4, 8):
+            data[self.diagonal_slots, k] += mass * self.diagonal
         if node_blocks is not None:
             local = self.local[node_blocks[0]]
             mine = local >= 0
@@ -430,9 +421,9 @@ class SolveStats:
     increments: int = 1
 
 
-def _definite(system: DynamicSystem, blocks: tuple):
-    """The matrix to factorise: the springs' definite blocks, the rest as they are."""
-    return system.matrix(blocks[0].definite, *blocks[1:])
+def _definite(system: DynamicSystem, blocks: tuple, mass: float):
+    """The matrix to factorise: the elements' definite stiffness, the muscles' as it is."""
+    return system.matrix(blocks[0].definite, blocks[1], mass=mass)
 
 
 def equilibrium(
@@ -476,7 +467,7 @@ def equilibrium(
         residual = forces[dyn] + load.forces(x)[dyn]
         energy += load.energy(x)
         if blocks:
-            stiffness = (*stiffness, load.stiffness(x))
+            stiffness = (stiffness, load.stiffness(x))
         # A contact holds only while the force presses the node into the surface.
         pressing = np.einsum("ij,ij->i", residual[local], normals) < 0
         local, normals = local[pressing], normals[pressing]
@@ -485,11 +476,12 @@ def equilibrium(
 
     now = state(x, True, np.zeros(0, np.int64))
     precondition = None
+    mass = 1.0  # the mass term's share (pseudo-transient continuation)
     for step in range(1, params.max_steps + 1):
-        blocks = now.stiffness or (*elements.terms(now.x, layer, True)[2], load.stiffness(now.x))
-        matrix = system.matrix(blocks[0].exact, *blocks[1:])
+        blocks = now.stiffness or (elements.terms(now.x, layer, True)[2], load.stiffness(now.x))
+        matrix = system.matrix(blocks[0].exact, blocks[1], mass=mass)
         if precondition is None:
-            precondition = system.recent or system.factor(_definite(system, blocks))
+            precondition = system.recent or system.factor(_definite(system, blocks, 1.0))
         dx, iterations = filtered_pcg(
             matrix,
             now.residual.reshape(-1),
@@ -503,7 +495,7 @@ def equilibrium(
         if iterations >= params.refactor_iterations:
             # The strains have moved the system far from the rest state (biphasic springs past
             # their threshold): factorise the current matrix for the steps that remain.
-            precondition = system.recent = factorise(_definite(system, blocks)).solve
+            precondition = system.recent = factorise(_definite(system, blocks, mass)).solve
             stats.refactorisations += 1
         dx = dx.reshape(-1, 3)
         # Trust region: no node moves farther than a typical spring's length in one step, so
@@ -524,6 +516,13 @@ def equilibrium(
             if trial.energy <= now.energy + 1e-4 * scale * slope or scale < 1 / 64:
                 break
             scale *= 0.5
+        # The time step grows as the residual falls (the mass term shrinks with it), and
+        # shrinks again when a step overshot.
+        if scale == 1.0:
+            shrink = np.linalg.norm(trial.residual) / max(np.linalg.norm(now.residual), 1e-300)
+            mass = float(np.clip(mass * shrink, params.smallest_mass_term, 1.0))
+        else:
+            mass = min(1.0, 4.0 * mass)
         now = trial
         moved = scale * float(np.abs(dx).max()) if len(dx) else 0.0
         largest = float(np.abs(now.residual).max(initial=0.0))

@@ -47,7 +47,7 @@ from afm.model import (
 MAX_ANGLE = 20.0  # degrees between the achieved move and the FAP's direction
 GUIDE_PENALTY = 0.3  # what a unit of guide force costs in the fit, against the target
 MUSCLE_PENALTY = 0.05  # ... and a unit of muscle contraction: muscles first, in moderation
-FIT_ROUNDS = 4  # equilibria per key at most (each from the last)
+FIT_ROUNDS = 6  # equilibria per key at most (each from the last)
 FIT_TOLERANCE = 0.03  # of the target's length
 MIN_SHARE = 1.0 / 3.0  # of the requested reference value
 JAW_PROBE = {"open": 0.02, "thrust": 0.01, "shift": 0.01}  # radians, fractions of MW0
