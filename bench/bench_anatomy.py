@@ -6,7 +6,8 @@ For the project's head at about 500, 900 and 2,200 vertices (the paper's kevin 4
 909 v and beta 2197 v) it prints TB, the time to build the anatomical model, beside the paper's
 figure, and the time to solve one muscle (the left zygomaticus major at half contraction, and the
 jaw opened by 0.1 rad) to equilibrium over the whole lattice and over its adaptive dynamic node
-set (after the dynamic set's one-off preprocessing, which is printed too).
+set (after the dynamic set's one-off preprocessing, which is printed too). Each solve starts
+cold: the time includes building its system's sparsity pattern and factorisations.
 """
 
 from __future__ import annotations
@@ -62,8 +63,12 @@ def measure(vertices: int) -> list[tuple]:
         ("jaw open 0.1 rad", {}, JawPose(open=0.1)),
     ):
         _, pre = timed(lambda c=contractions, j=jaw: anatomy._adaptive_set(c, j or JawPose()))
+        # Both solves from cold: each builds its system's pattern and factorisations (the
+        # preprocessing above left the whole lattice's behind, which would favour the full solve).
+        anatomy._systems.clear()
         _, adaptive = timed(lambda c=contractions, j=jaw: anatomy.solve(c, j))
         adaptive_stats = anatomy.last_stats
+        anatomy._systems.clear()
         _, full = timed(lambda c=contractions, j=jaw: anatomy.solve(c, j, adaptive=False))
         full_stats = anatomy.last_stats
         rows.append(

@@ -17,7 +17,7 @@ python samples/make_streams.py
 # The small hand-made stream of the README's first command.
 python samples/make_demo.py
 
-# The face model, out of the simulation (tens of minutes on two cores), its build report, and the
+# The face model, out of the simulation (about 4 minutes on two cores), its build report, and the
 # pictures in docs/: a frame of it, and a contact sheet of every target.
 afm build samples/head.obj samples/head.fdp -o samples/face.afm --report docs/face-build.json
 afm snapshot samples/face.afm -o docs/frame.png --viseme aa --expression joy=40 --camera three_quarter_left

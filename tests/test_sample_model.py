@@ -34,9 +34,10 @@ def test_the_sample_model_is_built_from_the_sample_head(sample):
 def test_every_key_of_the_sample_is_what_the_report_vouches_for(sample):
     model, report = sample
     built = [k for k in report["keys"] if k["supported"]]
-    # 59 since the lips have contact: raising the lower lip's outer points (57/58 +) now presses
-    # it into the upper lip and deflects it 21 degrees; pushing it back (16 -) became possible
-    assert len(built) >= 59 and len(model.visemes) == 14 and len(model.expressions) == 6
+    # 65 since the solver reaches its equilibria in fewer, surer steps and a key may take six
+    # fit rounds: 8/9 -, 55/56 - and 57/58 + (raising the lower lip's outer points against the
+    # upper lip) came within 20 degrees
+    assert len(built) >= 65 and len(model.visemes) == 14 and len(model.expressions) == 6
     for key in built:
         assert 0.85 <= key["ratio"] <= 1.15 and key["angle"] <= MAX_ANGLE, key
         assert key["inverted_triangles"] == key["inside_skull"] == key["inside_eyes"] == 0, key
