@@ -5,6 +5,7 @@
 Builds an AFM of the project's head at about 500, 900 and 2,200 skin vertices (the paper's kevin
 498 v, joakim 909 v and beta 2197 v) and prints TB (the anatomical model) and TAFM (every target)
 beside the paper's figures (AthlonXP 2.14 GHz), with the ratios, and how many keys were built.
+The targets are built by as many worker processes as there are CPUs (up to 4; ``--jobs``).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from _common import print_table
 
 from afm.builder.inputs import BuildInputs
 from afm.builder.synthesis import synthesize
+from afm.builder.workers import default_jobs
 from afm.fapu import measure_fapu
 from afm.head import generate_head
 from afm.model import Part
@@ -38,13 +40,16 @@ def head_inputs(vertices: int) -> BuildInputs:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vertices", type=int, nargs="*", default=[500, 900, 2200])
+    parser.add_argument(
+        "--jobs", type=int, default=default_jobs(), help="worker processes (default: the CPUs)"
+    )
     args = parser.parse_args()
     rows = []
     # A first anatomy warms up imports and caches, so that TB measures the work, not the start-up.
     head_inputs(min(args.vertices)).anatomy()
     for vertices in args.vertices:
         inputs = head_inputs(vertices)
-        model, report = synthesize(inputs)
+        model, report = synthesize(inputs, jobs=args.jobs)
         name, paper_vertices, paper_tb, paper_tafm = PAPER.get(
             vertices, ("-", 0, float("nan"), float("nan"))
         )
@@ -62,7 +67,7 @@ def main() -> None:
             )
         )
     print_table(
-        "afm build: TB and TAFM beside the paper's Table 4",
+        f"afm build ({args.jobs} worker processes): TB and TAFM beside the paper's Table 4",
         ("mesh", "TB s", "paper TB", "TB x", "TAFM s", "paper TAFM", "TAFM x", "targets"),
         rows,
     )

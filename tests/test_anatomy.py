@@ -108,7 +108,7 @@ def test_adaptive_solve_matches_the_full_solve(face, muscle):
     assert largest > 0.01 * anatomy.fapu.MW0
     # the stated tolerance: within 4% of the largest displacement (the static rim of the dynamic
     # set, nodes the full solve moves by less than 1% of the largest move, makes the difference;
-    # measured 1.1-3.2% on these faces)
+    # measured 1.1-3.3% on these faces)
     assert np.linalg.norm(adaptive - full, axis=1).max() < 0.04 * largest
 
 

@@ -56,6 +56,22 @@ def build(request):
     return head_build() if request.param == "head" else candide_build()
 
 
+def test_worker_processes_build_the_same_model_as_one_process():
+    # Each target starts from the same state of the anatomy, so how many workers built which
+    # targets does not show in the result (FAP 19 has two keys, 6 one and a left-out direction).
+    one = synthesize(head_build_inputs(500), faps=[6, 19], high_level=False, jobs=1)
+    two = synthesize(head_build_inputs(500), faps=[6, 19], high_level=False, jobs=2)
+    (model_a, report_a), (model_b, report_b) = one, two
+    assert [k.supported for k in report_a.keys] == [k.supported for k in report_b.keys]
+    assert [k.reference for k in report_a.keys] == [k.reference for k in report_b.keys]
+    assert model_a.fap_targets.keys() == model_b.fap_targets.keys()
+    for number, keys in model_a.fap_targets.items():
+        for key_a, key_b in zip(keys, model_b.fap_targets[number], strict=True):
+            (a,), (b,) = key_a.displacements.values(), key_b.displacements.values()
+            np.testing.assert_array_equal(a.indices, b.indices)
+            np.testing.assert_array_equal(a.deltas, b.deltas)
+
+
 def test_supported_keys_move_their_point_as_the_fap_says(build):
     model, report = build
     supported = [k for k in report.keys if k.supported]

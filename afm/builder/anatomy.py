@@ -375,6 +375,16 @@ class Anatomy:
             del self._systems[old]
         return system
 
+    def forget_systems(self) -> None:
+        """Drop the kept dynamic-set systems and the whole lattice's last factorisation, so that
+        the next solve starts from the rest-state factorisations whatever was solved before (its
+        result then depends on nothing but its own configuration)."""
+        whole = self.soft_nodes.tobytes()
+        for key in [k for k in self._systems if k != whole]:
+            del self._systems[key]
+        if whole in self._systems:
+            self._systems[whole].recent = None
+
     def _adaptive_set(self, contractions: Mapping[str, float], jaw: JawPose) -> np.ndarray:
         sets = [self.dynamic_set(name) for name in contractions]
         if not jaw.is_rest:

@@ -42,9 +42,16 @@ from fapstream._atomic import atomic_output
 @click.option(
     "--low-level-only", is_flag=True, help="Leave out visemes and expressions (a quicker build)."
 )
+@click.option(
+    "-j",
+    "--jobs",
+    type=click.IntRange(min=1),
+    help="Worker processes building targets side by side (default: the CPUs, up to 4; each "
+    "holds its own copy of the model). The result is the same for any number.",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def command(
-    mesh, fdp_file, output, parts, report, allow_missing, faps, low_level_only, quiet
+    mesh, fdp_file, output, parts, report, allow_missing, faps, low_level_only, jobs, quiet
 ) -> None:
     """Build an Animatable Face Model from MESH and its MPEG-4 feature points FDPFILE.
 
@@ -79,6 +86,7 @@ def command(
             faps=list(faps) or None,
             high_level=not low_level_only,
             progress=progress,
+            jobs=jobs,
         )
     afm.save(model, output)
     if report:

@@ -17,6 +17,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -36,6 +37,7 @@ from afm.builder.mapping import (
 )
 from afm.builder.params import BuilderParams
 from afm.builder.skull import JawPose
+from afm.builder.workers import default_jobs, in_order
 from afm.model import (
     AnimatableFaceModel,
     Displacement,
@@ -143,6 +145,18 @@ class Synthesizer:
             )
         return self._responses[actuator]
 
+    def prepare(self) -> None:
+        """Every muscle's and jaw motion's linearised response, dynamic set and calibration:
+        what nearly every target needs, worked out once (before worker processes fork, so that
+        each inherits them)."""
+        a = self.anatomy
+        for name in [n for n in a.muscles if not n.startswith("guide:")]:
+            self.response(name)
+        if a.jaw is not None:
+            a.dynamic_set(jaw=True)
+            for dof in JAW_PROBE:
+                self.response(f"jaw:{dof}")
+
     def solve(
         self, muscles: dict[str, float], jaw: dict[str, float], start: np.ndarray | None = None
     ) -> np.ndarray:
@@ -241,9 +255,13 @@ def synthesize(
     faps: list[int] | None = None,
     high_level: bool = True,
     progress: Callable[[str], None] | None = None,
+    jobs: int | None = None,
 ) -> tuple[AnimatableFaceModel, BuildReport]:
     """Build the AFM of ``inputs`` (see the module's docstring); ``faps`` limits the FAPs built,
-    ``high_level=False`` leaves out visemes and expressions (for quick builds)."""
+    ``high_level=False`` leaves out visemes and expressions (for quick builds). ``jobs`` worker
+    processes build the targets (`workers`; default: the CPUs, up to 4), with the same result
+    for any number of them; ``progress`` is called with each target's label as it is done."""
+    jobs = default_jobs() if jobs is None else jobs
     say = progress or (lambda label: None)
     report = BuildReport(vertices=len(inputs.skin))
     start = time.perf_counter()
@@ -258,41 +276,50 @@ def synthesize(
     mw = anatomy.fapu.MW0
     threshold = 1e-4 * mw
 
-    fap_targets: dict[int, list[MorphKey]] = {}
-    jaw_keys: dict[int, KeyReport] = {}
+    tasks = []
     for number, action in sorted(FAP_ACTIONS.items()):
         if faps is not None and number not in faps:
             continue
-        fap = fapstream.FAPS[number]
-        point = fap.feature_point
+        point = fapstream.FAPS[number].feature_point
         if point not in fdps or fdps[point][0] != skin.name:
             report.unsupported[number] = f"feature point {point} is not on the skin"
             continue
+        directions = [(1, action.positive), (-1, action.negative)]
+        tasks.append(_FapTask(number, action.reference, directions, fdps[point][1], threshold))
+    # What nearly every target needs, worked out once before the workers fork.
+    synth.prepare()
+
+    fap_targets: dict[int, list[MorphKey]] = {}
+    jaw_keys: dict[int, KeyReport] = {}
+    for task, built in zip(tasks, in_order(_fap_keys, synth, tasks, jobs), strict=True):
+        number = task.number
         keys = []
-        for sign, actuators in ((1, action.positive), (-1, action.negative)):
-            if actuators is None:
-                continue
-            say(f"FAP {number} {fap.name} {'+' if sign > 0 else '-'}")
-            key_report, key = _build_key(
-                synth, number, sign, action.reference, actuators, fdps[point][1], threshold
-            )
+        for key_report, key in built:
+            say(f"FAP {number} {key_report.name} {'+' if key_report.sign > 0 else '-'}")
             report.keys.append(key_report)
             if key is not None:
                 keys.append(key)
-                if number in (3, 14, 15) and sign > 0:
+                if number in (3, 14, 15) and key_report.sign > 0:
                     jaw_keys[number] = key_report
         if keys:
             fap_targets[number] = keys
-        elif number not in report.unsupported:
+        else:
             reasons = "; ".join(k.reason for k in report.keys if k.fap == number)
             report.unsupported[number] = reasons or "no actuator"
     for number, reason in CANNOT.items():
         report.unsupported.setdefault(number, reason)
 
-    visemes = _high_level(synth, VISEMES, "viseme", report, say, threshold) if high_level else {}
-    expressions = (
-        _high_level(synth, EXPRESSIONS, "expression", report, say, threshold) if high_level else {}
-    )
+    targets = {"viseme": {}, "expression": {}}
+    if high_level:
+        tasks = [_HighLevelTask("viseme", n, c, threshold) for n, c in VISEMES.items()]
+        tasks += [_HighLevelTask("expression", n, c, threshold) for n, c in EXPRESSIONS.items()]
+        for task, (target, entry) in zip(
+            tasks, in_order(_high_level_target, synth, tasks, jobs), strict=True
+        ):
+            say(f"{task.what} {task.number} {entry['name']}")
+            targets[task.what][task.number] = target
+            report.high_level.append(entry)
+    visemes, expressions = targets["viseme"], targets["expression"]
     rigid, head_pivot = _rigid_channels(synth, inputs, jaw_keys, report)
     report.tafm = time.perf_counter() - start - report.tb
 
@@ -351,6 +378,23 @@ def _triangle_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray
     return np.cross(
         v[triangles[:, 1]] - v[triangles[:, 0]], v[triangles[:, 2]] - v[triangles[:, 0]]
     )
+
+
+class _FapTask(NamedTuple):
+    number: int
+    reference: float  # the reference value asked, in FAP units
+    directions: list  # (sign, actuators or None) for + and -
+    vertex: int  # the feature point's skin vertex
+    threshold: float  # displacements below it are left out of the target
+
+
+def _fap_keys(synth: Synthesizer, task: _FapTask) -> list[tuple[KeyReport, MorphKey | None]]:
+    """The keys of one FAP, one per direction that has actuators."""
+    return [
+        _build_key(synth, task.number, sign, task.reference, actuators, task.vertex, task.threshold)
+        for sign, actuators in task.directions
+        if actuators is not None
+    ]
 
 
 def _build_key(synth: Synthesizer, number, sign, requested, actuators, vertex, threshold):
@@ -426,48 +470,49 @@ def _attempt_key(synth: Synthesizer, number, sign, requested, actuators, vertex,
     return report, key
 
 
-def _high_level(synth, table: dict[int, Configuration], what: str, report, say, threshold) -> dict:
-    out = {}
-    for number, configuration in table.items():
-        muscles = {m: c for m, c in configuration.muscles.items() if m in synth.anatomy.muscles}
-        name = (fapstream.VISEMES if what == "viseme" else fapstream.EXPRESSIONS)[number].name
-        say(f"{what} {number} {name}")
-        started = time.perf_counter()
-        # A configuration that folds the skin or enters bone on this mesh is played at half
-        # strength (and again), never taken as it is.
-        strength = 1.0
-        for attempt in range(3):
-            if attempt:
-                strength *= 0.5
-            muscles_now = {m: c * strength for m, c in muscles.items()}
-            jaw = (
-                {"open": configuration.jaw_open * strength}
-                if configuration.jaw_open and synth.anatomy.jaw
-                else {}
-            )
-            field_ = synth.solve(muscles_now, jaw)
-            checks = _checks(synth, field_, jaw)
-            if not any(checks.values()):
-                break  # (after the third try the report shows what is still wrong)
-        muscles = muscles_now
-        out[number] = MorphTarget(
-            {synth.anatomy.skin.name: Displacement.from_dense(field_, threshold)}
+class _HighLevelTask(NamedTuple):
+    what: str  # "viseme" or "expression"
+    number: int
+    configuration: Configuration
+    threshold: float
+
+
+def _high_level_target(synth: Synthesizer, task: _HighLevelTask) -> tuple[MorphTarget, dict]:
+    """One viseme or expression: its target and its entry in the report."""
+    what, number, configuration, threshold = task
+    muscles = {m: c for m, c in configuration.muscles.items() if m in synth.anatomy.muscles}
+    name = (fapstream.VISEMES if what == "viseme" else fapstream.EXPRESSIONS)[number].name
+    started = time.perf_counter()
+    # A configuration that folds the skin or enters bone on this mesh is played at half
+    # strength (and again), never taken as it is.
+    strength = 1.0
+    for attempt in range(3):
+        if attempt:
+            strength *= 0.5
+        muscles_now = {m: c * strength for m, c in muscles.items()}
+        jaw = (
+            {"open": configuration.jaw_open * strength}
+            if configuration.jaw_open and synth.anatomy.jaw
+            else {}
         )
-        report.high_level.append(
-            {
-                "kind": what,
-                "number": number,
-                "name": name,
-                "description": configuration.description,
-                "muscles": muscles,
-                "jaw_open": jaw.get("open", 0.0),
-                "seconds": round(time.perf_counter() - started, 3),
-                "converged": bool(synth.anatomy.last_stats.converged),
-                "strength": strength,
-                **checks,
-            }
-        )
-    return out
+        field_ = synth.solve(muscles_now, jaw)
+        checks = _checks(synth, field_, jaw)
+        if not any(checks.values()):
+            break  # (after the third try the report shows what is still wrong)
+    target = MorphTarget({synth.anatomy.skin.name: Displacement.from_dense(field_, threshold)})
+    entry = {
+        "kind": what,
+        "number": number,
+        "name": name,
+        "description": configuration.description,
+        "muscles": muscles_now,
+        "jaw_open": jaw.get("open", 0.0),
+        "seconds": round(time.perf_counter() - started, 3),
+        "converged": bool(synth.anatomy.last_stats.converged),
+        "strength": strength,
+        **checks,
+    }
+    return target, entry
 
 
 def _rigid_channels(synth: Synthesizer, inputs: BuildInputs, jaw_keys: dict, report: BuildReport):
