@@ -5,7 +5,8 @@
 Builds an AFM of the project's head at about 500, 900 and 2,200 skin vertices (the paper's kevin
 498 v, joakim 909 v and beta 2197 v) and prints TB (the anatomical model) and TAFM (every target)
 beside the paper's figures (AthlonXP 2.14 GHz), with the ratios, and how many keys were built.
-The targets are built by as many worker processes as there are CPUs (up to 4; ``--jobs``).
+The targets are built by as many worker processes as there are CPUs (up to 4; ``--jobs``), and
+the smallest head once more by one process, the workers' baseline in the same run.
 """
 
 from __future__ import annotations
@@ -37,6 +38,25 @@ def head_inputs(vertices: int) -> BuildInputs:
     return BuildInputs(parts, dict(head.fdps), measure_fapu(points), f"head {vertices}", "bench")
 
 
+def measure(vertices: int, jobs: int, label: str = "") -> tuple:
+    inputs = head_inputs(vertices)
+    model, report = synthesize(inputs, jobs=jobs)
+    name, paper_vertices, paper_tb, paper_tafm = PAPER.get(
+        vertices, ("-", 0, float("nan"), float("nan"))
+    )
+    keys = sum(k.supported for k in report.keys)
+    return (
+        f"{len(inputs.skin)} v ({name} {paper_vertices} v){label}",
+        f"{report.tb:.2f}",
+        f"{paper_tb:.2f}",
+        f"{paper_tb / report.tb:.1f}x",
+        f"{report.tafm:.1f}",
+        f"{paper_tafm:.1f}",
+        f"{paper_tafm / report.tafm:.2f}x",
+        f"{keys} keys, {len(model.fap_targets)} FAPs + 20",
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vertices", type=int, nargs="*", default=[500, 900, 2200])
@@ -48,24 +68,10 @@ def main() -> None:
     # A first anatomy warms up imports and caches, so that TB measures the work, not the start-up.
     head_inputs(min(args.vertices)).anatomy()
     for vertices in args.vertices:
-        inputs = head_inputs(vertices)
-        model, report = synthesize(inputs, jobs=args.jobs)
-        name, paper_vertices, paper_tb, paper_tafm = PAPER.get(
-            vertices, ("-", 0, float("nan"), float("nan"))
-        )
-        keys = sum(k.supported for k in report.keys)
-        rows.append(
-            (
-                f"{len(inputs.skin)} v ({name} {paper_vertices} v)",
-                f"{report.tb:.2f}",
-                f"{paper_tb:.2f}",
-                f"{paper_tb / report.tb:.1f}x",
-                f"{report.tafm:.1f}",
-                f"{paper_tafm:.1f}",
-                f"{paper_tafm / report.tafm:.2f}x",
-                f"{keys} keys, {len(model.fap_targets)} FAPs + 20",
-            )
-        )
+        rows.append(measure(vertices, args.jobs))
+    if args.jobs > 1:
+        # The same-run baseline of the workers: the smallest head built by one process.
+        rows.append(measure(min(args.vertices), 1, " (1 process)"))
     print_table(
         f"afm build ({args.jobs} worker processes): TB and TAFM beside the paper's Table 4",
         ("mesh", "TB s", "paper TB", "TB x", "TAFM s", "paper TAFM", "TAFM x", "targets"),
