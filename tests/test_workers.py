@@ -44,6 +44,17 @@ def test_results_come_in_order_each_from_a_fresh_anatomy(jobs):
         assert all(r[2] >= 1 for r in results)
 
 
+def fail_on_two(shared: Shared, item: int) -> int:
+    if item == 2:
+        raise ValueError(f"item {item} is bad")
+    return item
+
+
+def test_an_error_in_a_worker_reaches_the_caller():
+    with pytest.raises(ValueError, match="item 2 is bad"):
+        list(in_order(fail_on_two, Shared(), list(range(6)), 2))
+
+
 def test_a_worker_that_dies_is_an_error_naming_the_jobs():
     with pytest.raises(AFMError, match="worker process of the build died.*--jobs than 2"):
         list(in_order(die_on_three, Shared(), list(range(6)), 2))

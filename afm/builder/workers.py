@@ -47,15 +47,22 @@ def in_order(
     pool = ProcessPoolExecutor(
         min(jobs, len(items)), mp_context=multiprocessing.get_context("fork")
     )
+    finished = False
     try:
         yield from pool.map(_run, items)
+        finished = True
     except BrokenProcessPool:
         raise AFMError(
             f"a worker process of the build died (out of memory?): try fewer --jobs than {jobs}"
         ) from None
     finally:
-        # On an error (or Ctrl-C) the targets not yet started are dropped, not waited for.
-        pool.shutdown(wait=False, cancel_futures=True)
+        if not finished:
+            # An error or an interrupt (Ctrl-C): the workers stop now, not after their targets.
+            # (ProcessPoolExecutor has no public way to do so before Python 3.14.)
+            workers = getattr(pool, "_processes", None) or {}
+            for process in list(workers.values()):
+                process.terminate()
+        pool.shutdown(wait=finished, cancel_futures=True)
         _WORK = None
 
 
