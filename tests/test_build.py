@@ -186,10 +186,13 @@ def test_afm_build_command_writes_model_and_report(tmp_path):
             "3",
             "--report",
             str(tmp_path / "b.json"),
+            "--jobs",
+            "2",
             "--quiet",
         ],
     )
     assert result.exit_code == 0, result.output
+    assert "TAFM" in result.output and "(2 workers)" in result.output
     model = afm.load(tmp_path / "face.afm")
     assert 3 in model.fap_targets and len(model.visemes) == 14
     report = json.loads((tmp_path / "b.json").read_text())
@@ -230,6 +233,10 @@ def test_afm_build_bad_options(tmp_path):
         main, ["build", str(tmp_path / "nope.obj"), str(fdp), "-o", str(tmp_path / "x.afm")]
     )
     assert result.exit_code == 1 and "nope.obj" in result.output
+    result = CliRunner().invoke(
+        main, ["build", str(mesh), str(fdp), "-o", str(tmp_path / "x.afm"), "--jobs", "0"]
+    )
+    assert result.exit_code == 2 and "--jobs" in result.output
 
 
 def test_load_inputs_reads_the_sample_files():

@@ -66,6 +66,7 @@ def command(
     from afm.builder.inputs import load_inputs
     from afm.builder.mapping import FAP_ACTIONS
     from afm.builder.synthesis import synthesize
+    from afm.builder.workers import default_jobs
     from afm.cli import user_errors
 
     if not output.lower().endswith(".afm"):
@@ -79,6 +80,7 @@ def command(
         1 + (a.negative is not None) for n, a in FAP_ACTIONS.items() if not faps or n in faps
     ]
     total = sum(directions) + high_level
+    jobs = jobs or default_jobs()
     with _progress(total, quiet) as progress, user_errors():
         model, build = synthesize(
             inputs,
@@ -96,7 +98,8 @@ def command(
     click.echo(
         f"wrote {output}: {len(model.fap_targets)} FAPs ({built} keys), {len(model.visemes)} visemes, "
         f"{len(model.expressions)} expressions, {len(model.rigid)} rigid channels; "
-        f"{len(model.unsupported)} FAPs unsupported; TB {build.tb:.2f} s, TAFM {build.tafm:.1f} s"
+        f"{len(model.unsupported)} FAPs unsupported; TB {build.tb:.2f} s, TAFM {build.tafm:.1f} s "
+        f"({jobs} worker{'s' if jobs > 1 else ''})"
     )
     for note in build.notes:
         if note not in inputs.notes:
