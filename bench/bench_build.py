@@ -61,7 +61,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vertices", type=int, nargs="*", default=[500, 900, 2200])
     parser.add_argument(
-        "--jobs", type=int, default=default_jobs(), help="worker processes (default: the CPUs)"
+        "--jobs",
+        type=int,
+        default=default_jobs(),
+        help="worker processes (default: the CPUs, up to 4)",
     )
     args = parser.parse_args()
     rows = []

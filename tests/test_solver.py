@@ -59,9 +59,10 @@ def test_spring_block_is_the_derivative_of_its_force(strain):
 
 
 def test_assembled_matrix_is_the_derivative_of_the_forces():
-    # Three strained springs and a tetrahedron over five nodes, one node outside the dynamic set:
-    # the matrix that the kernels assemble at their slots is -d force / d x of the four others.
-    # (The tetrahedron's blocks are Gauss-Newton ones, exact where its volume is at rest.)
+    # Three springs (one stretched past the strain threshold, two compressed) and a tetrahedron
+    # over five nodes, one node outside the dynamic set: the matrix that the kernels assemble at
+    # their slots is -d force / d x of the four others. (The tetrahedron's blocks are
+    # Gauss-Newton ones, exact where its volume is at rest.)
     rng = np.random.default_rng(7)
     x = rng.normal(size=(5, 3))
     pairs = np.array([[0, 1], [1, 2], [3, 4]])
@@ -88,7 +89,8 @@ def test_assembled_matrix_is_the_derivative_of_the_forces():
     matrix = system.matrix(stiffness_data.exact, mass=0.0).toarray()
     np.testing.assert_allclose(matrix, numeric_jacobian(moved, x[dynamic]), atol=1e-6)
     definite = system.matrix(stiffness_data.definite, mass=0.0).toarray()
-    assert np.linalg.eigvalsh(definite).min() > -1e-9  # the first spring is compressed
+    # the compressed springs' negative sideways stiffness: in the exact matrix, not the definite
+    assert np.linalg.eigvalsh(definite).min() > -1e-9
     assert np.linalg.eigvalsh(matrix).min() < -1e-9
 
 

@@ -339,14 +339,14 @@ class Anatomy:
             x, _ = self._move_jaw(x, jaw)
         elements = system.elements(self.springs, self.tets)
         forces, _, _ = elements.terms(x, self.params.layers, False)
-        if system._factor is None:
-            _, _, rest_stiffness = elements.terms(self.layers.positions, self.params.layers, True)
-            system.factor(system.matrix(rest_stiffness.definite))
+        solve = system.factor(
+            lambda: system.matrix(
+                elements.terms(self.layers.positions, self.params.layers, True)[2].definite
+            )
+        )
         forces += M.MuscleLoad([(self.muscles[n], c) for n, c in contractions.items()]).forces(x)
         out = np.zeros_like(x)
-        out[system.dynamic] = system._factor.solve(forces[system.dynamic].reshape(-1)).reshape(
-            -1, 3
-        )
+        out[system.dynamic] = solve(forces[system.dynamic].reshape(-1)).reshape(-1, 3)
         out[SKULL * self.layers.n_columns :] = (
             x[SKULL * self.layers.n_columns :]
             - self.layers.positions[SKULL * self.layers.n_columns :]

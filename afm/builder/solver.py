@@ -111,8 +111,8 @@ def spring_forces(
     slots = np.full((n, 4), -1, np.int64)
     slots[:, 0] = np.arange(n)  # each spring's a-a block in a slot of its own
     forces = np.zeros((len(x), 3))
-    data = (np.zeros((n if blocks else 0, 9)) for _ in range(2))
-    exact, definite = data
+    rows = n if blocks else 0
+    exact, definite = np.zeros((rows, 9)), np.zeros((rows, 9))
     energy = spring_terms(
         np.ascontiguousarray(x, dtype=np.float64),
         np.ascontiguousarray(pairs, dtype=np.int64),
@@ -325,10 +325,11 @@ class DynamicSystem:
         n = 3 * len(self.dynamic)
         return bsr_matrix((data.reshape(-1, 3, 3), self.indices, self.indptr), shape=(n, n))
 
-    def factor(self, rest_matrix) -> Callable[[np.ndarray], np.ndarray]:
-        """The rest-state factorisation (computed on first use), as a solve function."""
+    def factor(self, rest_matrix: Callable[[], object]) -> Callable[[np.ndarray], np.ndarray]:
+        """The rest-state factorisation, as a solve function: of the matrix that ``rest_matrix``
+        assembles, on first use only."""
         if self._factor is None:
-            self._factor = factorise(rest_matrix)
+            self._factor = factorise(rest_matrix())
         return self._factor.solve
 
 
@@ -481,7 +482,9 @@ def equilibrium(
         blocks = now.stiffness or (elements.terms(now.x, layer, True)[2], load.stiffness(now.x))
         matrix = system.matrix(blocks[0].exact, blocks[1], mass=mass)
         if precondition is None:
-            precondition = system.recent or system.factor(_definite(system, blocks, 1.0))
+            precondition = system.recent or system.factor(
+                lambda blocks=blocks: _definite(system, blocks, 1.0)
+            )
         dx, iterations = filtered_pcg(
             matrix,
             now.residual.reshape(-1),
