@@ -13,7 +13,14 @@ import afm
 import fapstream
 import player
 from afm.builder.inputs import BuildInputs, load_inputs, skin_problems
-from afm.builder.synthesis import MAX_ANGLE, synthesize
+from afm.builder.mapping import FAP_ACTIONS
+from afm.builder.synthesis import (
+    FIT_ROUNDS,
+    MAX_ANGLE,
+    Synthesizer,
+    _close_enough,
+    synthesize,
+)
 from afm.cli import main
 
 PAIRS = ((6, 7), (31, 32))
@@ -70,6 +77,35 @@ def test_worker_processes_build_the_same_model_as_one_process():
             (a,), (b,) = key_a.displacements.values(), key_b.displacements.values()
             np.testing.assert_array_equal(a.indices, b.indices)
             np.testing.assert_array_equal(a.deltas, b.deltas)
+
+
+def test_a_move_is_close_enough_within_a_few_degrees_and_a_tenth_of_the_target():
+    target = np.array([0.0, -2.0, 0.0])
+    turned = np.array([np.sin(np.radians(2)), -np.cos(np.radians(2)), 0.0])
+    assert _close_enough(0.95 * 2 * turned, target)
+    assert not _close_enough(0.8 * target, target)  # too short
+    assert not _close_enough(1.2 * target, target)  # too long
+    assert not _close_enough(np.array([0.2, -2.0, 0.0]), target)  # 5.7 degrees off
+    assert not _close_enough(-target, target)
+
+
+def test_a_fit_ends_as_soon_as_its_move_is_close_enough():
+    # The jaw's opening and shift and the lip protrusion are easy keys: the fit should not spend
+    # its every round on them.
+    inputs = head_build_inputs(500)
+    synth = Synthesizer(inputs.anatomy())
+    solves = []
+    solve = synth.solve
+    synth.solve = lambda *args, **kwargs: solves.append(args) or solve(*args, **kwargs)
+    for number in (3, 15, 17):
+        fap, action = fapstream.FAPS[number], FAP_ACTIONS[number]
+        vertex = inputs.fdps[fap.feature_point][1]
+        target = action.reference * synth.anatomy.fapu.unit(number) * np.asarray(fap.direction)
+        solves.clear()
+        fit = synth.fit(vertex, target, action.positive)
+        assert _close_enough(fit.field[vertex], target), number
+        assert len(solves) < FIT_ROUNDS, number
+        assert synth.anatomy.last_stats.converged
 
 
 def test_supported_keys_move_their_point_as_the_fap_says(build):

@@ -323,13 +323,21 @@ class Anatomy:
         self._calibration[muscle] = wanted / moved if moved > 1e-9 * wanted else 1.0
 
     def linear_response(
-        self, contractions: Mapping[str, float], jaw: JawPose, *, calibrated: bool = True
+        self,
+        contractions: Mapping[str, float],
+        jaw: JawPose,
+        *,
+        calibrated: bool = True,
+        mass: float = 1.0,
     ) -> np.ndarray:
         """(N, 3) displacement of one implicit Euler step from rest over the whole lattice.
 
-        With the step as large as it is, this is the linearised equilibrium: cheap (one
-        factorisation of the whole lattice, shared by every muscle, then one back-substitution
-        each), and all that the choice of dynamic sets needs.
+        ``mass`` scales the step's mass term. At 1 it is one implicit step from rest, the elastic
+        wave that the dynamic sets and the calibration are made from (paper 3.4); its mass term
+        holds the lattice's softest parts back (the lips move a half to a third of their
+        linearised move). At the solver's smallest mass term it is the linearised equilibrium,
+        what the fit of a morph target starts from. Cheap: one factorisation of the whole lattice
+        per mass, shared by every muscle, then one back-substitution each.
         """
         if calibrated:
             contractions = {m: c * self.calibration(m) for m, c in contractions.items()}
@@ -340,9 +348,11 @@ class Anatomy:
         elements = system.elements(self.springs, self.tets)
         forces, _, _ = elements.terms(x, self.params.layers, False)
         solve = system.factor(
-            lambda: system.matrix(
-                elements.terms(self.layers.positions, self.params.layers, True)[2].definite
-            )
+            lambda mass: system.matrix(
+                elements.terms(self.layers.positions, self.params.layers, True)[2].definite,
+                mass=mass,
+            ),
+            mass,
         )
         forces += M.MuscleLoad([(self.muscles[n], c) for n, c in contractions.items()]).forces(x)
         out = np.zeros_like(x)

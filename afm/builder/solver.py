@@ -273,7 +273,7 @@ class DynamicSystem:
         self.diagonal_slots = slot(np.arange(n), np.arange(n))
         self.diagonal = diagonal[self.dynamic]  # the mass term, per node
         self.n_blocks = len(keys)
-        self._factor = None
+        self._factors: dict[float, object] = {}
         # The last factorisation a solve needed (of a strained state): the next solve on this set,
         # in a build usually from a nearby equilibrium, starts with it instead of the rest one.
         self.recent: Callable[[np.ndarray], np.ndarray] | None = None
@@ -325,12 +325,14 @@ class DynamicSystem:
         n = 3 * len(self.dynamic)
         return bsr_matrix((data.reshape(-1, 3, 3), self.indices, self.indptr), shape=(n, n))
 
-    def factor(self, rest_matrix: Callable[[], object]) -> Callable[[np.ndarray], np.ndarray]:
-        """The rest-state factorisation, as a solve function: of the matrix that ``rest_matrix``
-        assembles, on first use only."""
-        if self._factor is None:
-            self._factor = factorise(rest_matrix())
-        return self._factor.solve
+    def factor(
+        self, rest_matrix: Callable[[float], object], mass: float = 1.0
+    ) -> Callable[[np.ndarray], np.ndarray]:
+        """The rest-state factorisation with ``mass`` x the mass term, as a solve function: of
+        the matrix that ``rest_matrix(mass)`` assembles, on first use only."""
+        if mass not in self._factors:
+            self._factors[mass] = factorise(rest_matrix(mass))
+        return self._factors[mass].solve
 
 
 def factorise(matrix):
@@ -483,7 +485,7 @@ def equilibrium(
         matrix = system.matrix(blocks[0].exact, blocks[1], mass=mass)
         if precondition is None:
             precondition = system.recent or system.factor(
-                lambda blocks=blocks: _definite(system, blocks, 1.0)
+                lambda mass, blocks=blocks: _definite(system, blocks, mass)
             )
         dx, iterations = filtered_pcg(
             matrix,

@@ -3,9 +3,10 @@ anatomy, every target out of the simulation.
 
 For each low-level FAP and each direction that the anatomy can move, the amounts of its actuators
 (`mapping.FAP_ACTIONS`) are solved so that the FAP's feature point moves by the reference value in
-the FAP's direction: a bounded least-squares fit on the linearised responses (one back-substitution
-per actuator, shared by every FAP), then the nonlinear equilibrium there, then a correction from
-what the equilibrium really did, and its equilibrium. The key's reference value is then the FAP
+the FAP's direction: a bounded, damped least-squares fit on the linearised equilibrium responses
+(one back-substitution per actuator, shared by every FAP), then the nonlinear equilibrium there,
+then Levenberg-Marquardt rounds, each correcting the model by what the last equilibrium really did,
+until the move is within a few degrees and a tenth of the target. The key's reference value is then the FAP
 value the simulated target performs (its feature point's move along the FAP's direction, in FAP
 units), so that playing the value moves the point by exactly that; the build report gives the
 requested value beside it. A direction the anatomy cannot perform within 20 degrees, or by at
@@ -47,10 +48,18 @@ from afm.model import (
 )
 
 MAX_ANGLE = 20.0  # degrees between the achieved move and the FAP's direction
-GUIDE_PENALTY = 0.3  # what a unit of guide force costs in the fit, against the target
-MUSCLE_PENALTY = 0.05  # ... and a unit of muscle contraction: muscles first, in moderation
-FIT_ROUNDS = 6  # equilibria per key at most (each from the last)
-FIT_TOLERANCE = 0.03  # of the target's length
+# What the fit's amounts cost, against missing the target, per unit and relative to the strongest
+# actuator's linearised move: muscles first, in moderation; guide forces only for what the
+# muscles and the jaw cannot do.
+MUSCLE_PENALTY = 0.025
+GUIDE_PENALTY = 0.15
+FIT_ROUNDS = 6  # equilibria per key at most
+FIT_ANGLE = 3.0  # degrees: a move this close to the FAP's direction ...
+FIT_LENGTH = 0.1  # ... and this close to the target's length (a fraction) ends the fit
+FIT_STEP = 0.02  # converged when the next round would change the move by less (of the target)
+FIT_PROGRESS = 0.02  # a round that lowers the best cost by less than this fraction makes none
+FIT_STALE = 3  # rounds without progress that end the fit
+FIT_TRUST = 1.0  # the step damping after a first failed round (x4 after each further one)
 MIN_SHARE = 1.0 / 3.0  # of the requested reference value
 JAW_PROBE = {"open": 0.02, "thrust": 0.01, "shift": 0.01}  # radians, fractions of MW0
 
@@ -130,16 +139,23 @@ class Synthesizer:
         )
 
     def response(self, actuator: str) -> np.ndarray:
-        """Skin displacement (V, 3) per unit of an actuator, linearised (cached)."""
+        """Skin displacement (V, 3) per unit of an actuator, linearised (cached): the equilibrium
+        of the stiffness at rest, with the solver's smallest mass term (the full one of a single
+        implicit step holds the lattice's softest parts, the lips, back to a half or a third of
+        their linearised move)."""
         if actuator not in self._responses:
             a = self.anatomy
             if actuator.startswith("jaw:"):
                 dof = actuator[4:]
                 probe = JAW_PROBE[dof]
-                nodes = a.linear_response({}, self.pose({dof: probe}))
+                nodes = a.linear_response(
+                    {}, self.pose({dof: probe}), mass=a.params.solver.smallest_mass_term
+                )
                 nodes = nodes / probe
             else:
-                nodes = a.linear_response({actuator: 1.0}, JawPose())
+                nodes = a.linear_response(
+                    {actuator: 1.0}, JawPose(), mass=a.params.solver.smallest_mass_term
+                )
             self._responses[actuator] = (
                 a.skin_positions(a.layers.positions + nodes) - a.skin.vertices
             )
@@ -198,39 +214,84 @@ class Synthesizer:
         )
         damping = np.diag(weights * scale)
 
-        def least_squares(model: np.ndarray) -> np.ndarray:
-            system = np.vstack([model, damping])
-            rhs = np.concatenate([target, np.zeros(len(names))])
+        def aim(model: np.ndarray, base: _Round, trust: float) -> np.ndarray:
+            # Gauss-Newton on the affine model about the base equilibrium, the step damped by
+            # ``trust`` (Levenberg-Marquardt, each amount scaled by its column of the model).
+            step_cost = trust * np.diag(np.linalg.norm(model, axis=0) + 1e-12 * scale)
+            system = np.vstack([model, damping, step_cost])
+            rhs = np.concatenate(
+                [
+                    target - base.move + model @ base.amounts,
+                    np.zeros(len(names)),
+                    step_cost @ base.amounts,
+                ]
+            )
             return lsq_linear(system, rhs, bounds=(lower, upper)).x
 
-        # Fit on the linearised model, solve the equilibrium there, and correct the model with
-        # what the equilibrium really did (Broyden's secant update, starting from rest): a few
-        # rounds bring the nonlinear move onto the target, each from the last equilibrium.
+        # The fit minimises the miss plus the amounts' cost over the nonlinear equilibria:
+        # Levenberg-Marquardt on the linearised responses, the model corrected after each round by
+        # what its equilibrium really did (Broyden's secant update from the base). The base is
+        # the best equilibrium so far, rest included (a round worse than doing nothing is a
+        # failed step: the next is shorter), and each round starts from its nodes. Rounds stop
+        # when a move is close enough to the target, when the next would change it by little
+        # (with the amounts' cost the fit never aims exactly), or after FIT_STALE rounds without
+        # progress.
+        length = float(np.linalg.norm(target))
         model = jacobian.copy()
-        amounts = least_squares(model)
-        previous_amounts = np.zeros(len(names))
-        previous_move = np.zeros(3)
-        start = None
-        best = None
+        base = _Round(np.zeros(len(names)), np.zeros(3), length**2)
+        best, trust, stale = None, 0.0, 0
+        amounts = aim(model, base, trust)
         for _ in range(FIT_ROUNDS):
-            field_ = self.solve(*_split(names, amounts), start=start)
-            start = a.last_nodes
+            field_ = self.solve(*_split(names, amounts), start=base.nodes)
             move = field_[vertex]
             miss = float(np.linalg.norm(target - move))
-            if best is None or miss < best[0]:
-                best = (miss, amounts, field_, a.last_nodes, a.last_stats)
-            if miss < FIT_TOLERANCE * np.linalg.norm(target):
+            cost = miss**2 + float(np.sum((damping @ amounts) ** 2))
+            if not a.last_stats.converged:
+                cost = np.inf  # a key only from an equilibrium, if any round reaches one
+            this = _Round(amounts, move, cost, field_, a.last_nodes, a.last_stats)
+            if best is None or cost < best.cost:
+                best = this
+            if np.isfinite(cost) and _close_enough(move, target):
                 break
-            step, change = amounts - previous_amounts, move - previous_move
+            step, change = amounts - base.amounts, move - base.move
             if step @ step > 0:
                 model = model + np.outer(change - model @ step, step) / (step @ step)
-            previous_amounts, previous_move = amounts, move
-            amounts = least_squares(model)
-        # The closest equilibrium of the rounds is the key (and the anatomy's last result).
-        _, amounts, field_, a.last_nodes, a.last_stats = best
+            stale = 0 if cost < base.cost * (1 - FIT_PROGRESS) else stale + 1
+            if cost < base.cost:
+                base, trust = this, trust / 4
+            else:
+                trust = max(4 * trust, FIT_TRUST)
+            if stale >= FIT_STALE:
+                break
+            amounts = aim(model, base, trust)
+            if np.linalg.norm(model @ (amounts - base.amounts)) < FIT_STEP * length:
+                break
+        # The best equilibrium of the rounds is the key (and the anatomy's last result).
+        amounts, field_ = best.amounts, best.field
+        a.last_nodes, a.last_stats = best.nodes, best.stats
         muscles, jaw = _split(names, amounts)
         guided = jacobian[:, len(names) - 3 :] @ amounts[len(names) - 3 :]
         return Fit(muscles, jaw, field_, float(np.linalg.norm(guided) / np.linalg.norm(target)))
+
+
+def _close_enough(move: np.ndarray, target: np.ndarray) -> bool:
+    """A move is as good as the target when it is along its direction (within FIT_ANGLE) and of
+    about its length (within FIT_LENGTH): the key's reference value is its achieved move."""
+    length = float(np.linalg.norm(target))
+    along = float(move @ target) / length
+    across = float(np.linalg.norm(move - along * target / length))
+    return across < np.tan(np.radians(FIT_ANGLE)) * along and abs(along / length - 1) < FIT_LENGTH
+
+
+class _Round(NamedTuple):
+    """One equilibrium of a fit (rest is one too: no field, no nodes)."""
+
+    amounts: np.ndarray
+    move: np.ndarray  # of the feature point
+    cost: float  # squared miss plus the amounts' cost
+    field: np.ndarray | None = None
+    nodes: np.ndarray | None = None
+    stats: object = None
 
 
 @dataclass
