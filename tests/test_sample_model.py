@@ -34,10 +34,10 @@ def test_the_sample_model_is_built_from_the_sample_head(sample):
 def test_every_key_of_the_sample_is_what_the_report_vouches_for(sample):
     model, report = sample
     built = [k for k in report["keys"] if k["supported"]]
-    # 65 since the solver reaches its equilibria in fewer, surer steps and a key may take six
-    # fit rounds: 8/9 -, 55/56 - and 57/58 + (raising the lower lip's outer points against the
-    # upper lip) came within 20 degrees
-    assert len(built) >= 65 and len(model.visemes) == 14 and len(model.expressions) == 6
+    # 75, every direction of every FAP in the map, since the fit is a Levenberg-Marquardt
+    # iteration from the linearised equilibrium (it was 65: the lip corners' inward stretch and
+    # raise and the lower lip's inner raise were 22-73 degrees off)
+    assert len(built) >= 75 and len(model.visemes) == 14 and len(model.expressions) == 6
     for key in built:
         assert 0.85 <= key["ratio"] <= 1.15 and key["angle"] <= MAX_ANGLE, key
         assert key["inverted_triangles"] == key["inside_skull"] == key["inside_eyes"] == 0, key

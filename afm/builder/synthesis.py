@@ -84,7 +84,7 @@ class KeyReport:
     dynamic_nodes: int = 0
     seconds: float = 0.0
     converged: bool = True
-    guide_share: float = 0.0  # share of the move that guide forces, not muscles, asked for
+    guide_share: float = 0.0  # share of the move along the direction that guide forces asked for
     inverted_triangles: int = 0  # skin triangles turned inside out at the reference value
     inside_skull: int = 0  # lattice nodes inside the skull (past their bone)
     inside_eyes: int = 0  # lattice nodes inside an eyeball
@@ -270,8 +270,11 @@ class Synthesizer:
         amounts, field_ = best.amounts, best.field
         a.last_nodes, a.last_stats = best.nodes, best.stats
         muscles, jaw = _split(names, amounts)
-        guided = jacobian[:, len(names) - 3 :] @ amounts[len(names) - 3 :]
-        return Fit(muscles, jaw, field_, float(np.linalg.norm(guided) / np.linalg.norm(target)))
+        # Who did the move along the target, by the model as the equilibria corrected it.
+        along = target @ (model * amounts) / length**2
+        guided, anatomical = float(along[-3:].sum()), float(along[:-3].sum())
+        share = guided / (guided + anatomical) if guided + anatomical > 0 else 1.0
+        return Fit(muscles, jaw, field_, share)
 
 
 def _close_enough(move: np.ndarray, target: np.ndarray) -> bool:
