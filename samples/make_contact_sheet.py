@@ -89,9 +89,7 @@ def report_markdown(report: dict) -> str:
         f"{len(built)} keys built for {len({k['fap'] for k in built})} low-level FAPs, "
         f"{len(report['keys']) - len(built)} directions not performed, "
         f"{len(report['unsupported'])} FAPs unsupported; the median key asked guide forces for "
-        f"{float(np.median([k['guide_share'] for k in built])):.0%} of its move, and "
-        f"{sum(not any(k['muscles'].values()) and not any(k['jaw'].values()) for k in built)} keys "
-        "are moved by guide forces alone, without a muscle or the jaw (docs/build.md).",
+        f"{float(np.median([k['guide_share'] for k in built])):.0%} of its move (docs/build.md).",
         "",
         "Each row is one key of a low-level FAP: the reference value asked and the one the simulated "
         "target performs, how far its feature point moved against what the reference value says "

@@ -116,6 +116,7 @@ def test_supported_keys_move_their_point_as_the_fap_says(build):
         assert 0.85 <= key.ratio <= 1.15, key
         assert key.angle <= MAX_ANGLE, key
         assert abs(key.reference) >= abs(key.requested_reference) / 3
+        assert any(key.muscles.values()) or any(key.jaw.values()), key  # not guides alone
     # every key in the model is one the report vouches for
     for number, keys in model.fap_targets.items():
         vouched = {k.reference for k in report.keys if k.fap == number and k.supported}
@@ -130,6 +131,16 @@ def test_targets_do_not_turn_triangles_or_enter_bone_or_eyes(build):
             assert key.inside_skull == 0 and key.inside_eyes == 0, key
     for target in report.high_level:
         assert target["inverted_triangles"] == 0 and target["inside_skull"] == 0, target
+
+
+def test_a_direction_that_only_guide_forces_move_is_left_out():
+    # On our head the orbicularis oris does not pull a lip corner inwards: the fit moves it with
+    # the guide forces alone, and that is not the anatomy performing FAP 6 negative.
+    model, report = head_build()
+    (inward,) = [k for k in report.keys if k.fap == 6 and k.sign < 0]
+    assert not inward.supported and "guide forces alone" in inward.reason
+    assert not any(inward.muscles.values()) and not inward.jaw
+    assert [k.reference > 0 for k in model.fap_targets[6]] == [True]
 
 
 def test_played_reference_value_moves_the_point_by_its_reference():

@@ -9,8 +9,9 @@ then Levenberg-Marquardt rounds, each correcting the model by what the last equi
 until the move is within a few degrees and a tenth of the target. The key's reference value is then the FAP
 value the simulated target performs (its feature point's move along the FAP's direction, in FAP
 units), so that playing the value moves the point by exactly that; the build report gives the
-requested value beside it. A direction the anatomy cannot perform within 20 degrees, or by at
-least a third of the requested amount, is left out and reported, never faked.
+requested value beside it. A direction is left out and reported, never faked, when the anatomy
+cannot perform it within 20 degrees, or by at least a third of the requested amount, or at all:
+when the fit uses no muscle and no jaw motion for it, only guide forces.
 """
 
 from __future__ import annotations
@@ -513,6 +514,12 @@ def _attempt_key(synth: Synthesizer, number, sign, requested, actuators, vertex,
         report.reason = (
             f"{RETRY} folds {report.inverted_triangles} triangles, puts {report.inside_skull} "
             f"nodes in bone and {report.inside_eyes} in an eye"
+        )
+        return report, None
+    if not any(report.muscles.values()) and not any(report.jaw.values()):
+        report.reason = (
+            f"no muscle and no jaw motion moves feature point {fap.feature_point} this way "
+            "(guide forces alone would)"
         )
         return report, None
     if angle > MAX_ANGLE:
