@@ -112,6 +112,21 @@ def test_adaptive_solve_matches_the_full_solve(face, muscle):
     assert np.linalg.norm(adaptive - full, axis=1).max() < 0.04 * largest
 
 
+def test_a_solve_from_a_nearby_equilibrium_reaches_the_same_one_in_fewer_steps(face):
+    # As a fit does: the equilibrium of 0.5, then 0.6 from it (its steps start as Newton steps).
+    anatomy, _ = face
+    muscle = "zygomaticus_major_l"
+    anatomy.solve({muscle: 0.5})
+    nearby = anatomy.last_nodes
+    cold = anatomy.solve({muscle: 0.6})
+    cold_steps = anatomy.last_stats.steps
+    warm = anatomy.solve({muscle: 0.6}, start=nearby)
+    assert anatomy.last_stats.converged and anatomy.last_stats.increments == 1  # the whole load
+    assert anatomy.last_stats.steps < cold_steps
+    largest = np.linalg.norm(cold - anatomy.skin.vertices, axis=1).max()
+    assert np.linalg.norm(warm - cold, axis=1).max() < 0.01 * largest
+
+
 def test_dynamic_set_holds_the_zone_of_influence(face):
     anatomy, _ = face
     muscle = anatomy.muscles["zygomaticus_major_l"]

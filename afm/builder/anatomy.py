@@ -206,6 +206,7 @@ class Anatomy:
                 self.params.solver,
                 self.force_scale,
                 self.fapu.MW0,
+                warm=True,
             )
             if stats.converged:
                 self.last_stats = stats

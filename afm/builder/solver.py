@@ -440,8 +440,10 @@ def equilibrium(
     params: SolverParams,
     force_scale: float,
     length_scale: float,
+    warm: bool = False,
 ) -> tuple[np.ndarray, SolveStats]:
-    """Iterate implicit Euler steps from ``x`` until forces and steps fall below the tolerances.
+    """Iterate implicit Euler steps from ``x`` until forces and steps fall below the tolerances;
+    ``warm`` when ``x`` is a nearby equilibrium (the steps start as Newton steps).
 
     ``load`` is the muscles' pull (a `MuscleLoad`): its forces (N, 3), potential energy and
     stiffness at given positions. The muscles' stiffness is in each step's matrix: a pull
@@ -479,7 +481,9 @@ def equilibrium(
 
     now = state(x, True, np.zeros(0, np.int64))
     precondition = None
-    mass = 1.0  # the mass term's share (pseudo-transient continuation)
+    # The mass term's share (pseudo-transient continuation): in full far from equilibrium, at
+    # the smallest from a nearby equilibrium, where a Newton step is what is wanted.
+    mass = params.smallest_mass_term if warm else 1.0
     for step in range(1, params.max_steps + 1):
         blocks = now.stiffness or (elements.terms(now.x, layer, True)[2], load.stiffness(now.x))
         matrix = system.matrix(blocks[0].exact, blocks[1], mass=mass)
