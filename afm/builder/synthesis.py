@@ -5,13 +5,13 @@ For each low-level FAP and each direction that the anatomy can move, the amounts
 (`mapping.FAP_ACTIONS`) are solved so that the FAP's feature point moves by the reference value in
 the FAP's direction: a bounded, damped least-squares fit on the linearised equilibrium responses
 (one back-substitution per actuator, shared by every FAP), then the nonlinear equilibrium there,
-then Levenberg-Marquardt rounds, each correcting the model by what the last equilibrium really did,
-until the move is within a few degrees and a tenth of the target. The key's reference value is then the FAP
-value the simulated target performs (its feature point's move along the FAP's direction, in FAP
-units), so that playing the value moves the point by exactly that; the build report gives the
-requested value beside it. A direction is left out and reported, never faked, when the anatomy
-cannot perform it within 20 degrees, or by at least a third of the requested amount, or at all:
-when the fit uses no muscle and no jaw motion for it, only guide forces.
+then Levenberg-Marquardt rounds, each correcting the model by what the last equilibrium really
+did, until the move is within a few degrees and a tenth of the target. The key's reference value
+is then the FAP value the simulated target performs (its feature point's move along the FAP's
+direction, in FAP units), so that playing the value moves the point by exactly that; the build
+report gives the requested value beside it. A direction is left out and reported, never faked,
+when the anatomy cannot perform it within 20 degrees, or by at least a third of the requested
+amount, or at all: when the fit uses no muscle and no jaw motion for it, only guide forces.
 """
 
 from __future__ import annotations
