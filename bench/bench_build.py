@@ -4,7 +4,8 @@
 
 Builds an AFM of the project's head at about 500, 900 and 2,200 skin vertices (the paper's kevin
 498 v, joakim 909 v and beta 2197 v) and prints TB (the anatomical model) and TAFM (every target)
-beside the paper's figures (AthlonXP 2.14 GHz), with the ratios, and how many keys were built.
+beside the paper's figures (AthlonXP 2.14 GHz), with the ratios, how many keys were built, and
+the work: the nonlinear solves and their Newton steps (the same on any machine, unlike times).
 The targets are built by as many worker processes as there are CPUs (up to 4; ``--jobs``), and
 the smallest head once more by one process, the workers' baseline in the same run.
 """
@@ -45,6 +46,7 @@ def measure(vertices: int, jobs: int, label: str = "") -> tuple:
         vertices, ("-", 0, float("nan"), float("nan"))
     )
     keys = sum(k.supported for k in report.keys)
+    equilibria, newton_steps = report.work()
     return (
         f"{len(inputs.skin)} v ({name} {paper_vertices} v){label}",
         f"{report.tb:.2f}",
@@ -54,6 +56,7 @@ def measure(vertices: int, jobs: int, label: str = "") -> tuple:
         f"{paper_tafm:.1f}",
         f"{paper_tafm / report.tafm:.2f}x",
         f"{keys} keys, {len(model.fap_targets)} FAPs + 20",
+        f"{equilibria} / {newton_steps}",
     )
 
 
@@ -77,7 +80,17 @@ def main() -> None:
         rows.append(measure(min(args.vertices), 1, " (1 process)"))
     print_table(
         f"afm build ({args.jobs} worker processes): TB and TAFM beside the paper's Table 4",
-        ("mesh", "TB s", "paper TB", "TB x", "TAFM s", "paper TAFM", "TAFM x", "targets"),
+        (
+            "mesh",
+            "TB s",
+            "paper TB",
+            "TB x",
+            "TAFM s",
+            "paper TAFM",
+            "TAFM x",
+            "targets",
+            "solves / steps",
+        ),
         rows,
     )
     print("  target: at least 10x faster than the paper at the same vertex counts")

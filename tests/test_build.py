@@ -143,6 +143,22 @@ def test_a_direction_that_only_guide_forces_move_is_left_out():
     assert [k.reference > 0 for k in model.fap_targets[6]] == [True]
 
 
+def test_the_report_counts_each_targets_solves_and_steps():
+    _, report = head_build()
+    for key in report.keys:
+        # a fit's rounds, and as many again for a retry at half the reference value
+        assert 1 <= key.equilibria <= 2 * FIT_ROUNDS, key
+        assert key.newton_steps >= key.equilibria, key
+    totals = report.as_dict()
+    assert totals["equilibria"] == sum(k.equilibria for k in report.keys)
+    assert totals["newton_steps"] == sum(k.newton_steps for k in report.keys)
+    _, with_high_level = candide_build()
+    assert all(h["equilibria"] >= 1 for h in with_high_level.high_level)
+    assert with_high_level.work()[0] == sum(k.equilibria for k in with_high_level.keys) + sum(
+        h["equilibria"] for h in with_high_level.high_level
+    )
+
+
 def test_played_reference_value_moves_the_point_by_its_reference():
     model, report = head_build()
     rig = player.Rig(model)

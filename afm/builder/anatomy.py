@@ -190,6 +190,7 @@ class Anatomy:
         skull = slice(SKULL * self.layers.n_columns, None)
         total = SolveStats(dynamic_nodes=len(dynamic))
         done, step, y = 0.0, 1.0, rest.copy()
+        tried = SolveStats()  # a failed start from a nearby equilibrium (counted, not budgeted)
         if start is not None:
             # From a nearby equilibrium the whole load is one increment; fall back on the
             # continuation from rest only if that fails.
@@ -211,7 +212,7 @@ class Anatomy:
             if stats.converged:
                 self.last_stats = stats
                 return warm
-            y = rest.copy()
+            y, tried = rest.copy(), stats
         smallest = 1.0 / self.params.solver.max_increments
         budget = self.params.solver.max_total_steps
         while done < 1.0 and total.steps < budget:
@@ -246,6 +247,9 @@ class Anatomy:
             else:
                 step *= 0.5
         total.increments -= 1  # counted from the SolveStats default of 1
+        total.steps += tried.steps
+        total.cg_iterations += tried.cg_iterations
+        total.refactorisations += tried.refactorisations
         total.converged = total.converged and done >= 1.0
         self.last_stats = total
         return y

@@ -84,6 +84,8 @@ class KeyReport:
     jaw: dict[str, float] = field(default_factory=dict)
     dynamic_nodes: int = 0
     seconds: float = 0.0
+    equilibria: int = 0  # nonlinear solves the key took (its fit's rounds, a retry's too)
+    newton_steps: int = 0  # ... and their Newton steps: the work, whatever the machine's speed
     converged: bool = True
     guide_share: float = 0.0  # share of the move along the direction that guide forces asked for
     inverted_triangles: int = 0  # skin triangles turned inside out at the reference value
@@ -104,11 +106,21 @@ class BuildReport:
     vertices: int = 0
     notes: list[str] = field(default_factory=list)
 
+    def work(self) -> tuple[int, int]:
+        """(equilibria, Newton steps) of every target: the build's work, which unlike its times
+        does not depend on the machine's speed or load."""
+        entries = [(k.equilibria, k.newton_steps) for k in self.keys]
+        entries += [(h["equilibria"], h["newton_steps"]) for h in self.high_level]
+        return sum(e for e, _ in entries), sum(n for _, n in entries)
+
     def as_dict(self) -> dict:
+        equilibria, newton_steps = self.work()
         return {
             "vertices": self.vertices,
             "tb_seconds": round(self.tb, 3),
             "tafm_seconds": round(self.tafm, 3),
+            "equilibria": equilibria,
+            "newton_steps": newton_steps,
             "keys": [asdict(k) for k in self.keys],
             "high_level": self.high_level,
             "rigid": self.rigid,
@@ -127,6 +139,8 @@ class Synthesizer:
             np.zeros(0, np.int64) if broken_triangles is None else broken_triangles
         )
         self._responses: dict[str, np.ndarray] = {}
+        self.equilibria = 0  # solves so far, and their Newton steps
+        self.newton_steps = 0
 
     # -- actuators -------------------------------------------------------------------------------
 
@@ -180,6 +194,8 @@ class Synthesizer:
         """(V, 3) skin displacement at the equilibrium of a configuration."""
         a = self.anatomy
         moved = a.solve({m: c for m, c in muscles.items() if c}, self.pose(jaw), start=start)
+        self.equilibria += 1
+        self.newton_steps += a.last_stats.steps
         return moved - a.skin.vertices
 
     # -- fitting a key ---------------------------------------------------------------------------
@@ -467,7 +483,11 @@ def _build_key(synth: Synthesizer, number, sign, requested, actuators, vertex, t
     converge, the key is tried once more at half the reference value."""
     report, key = _attempt_key(synth, number, sign, requested, actuators, vertex, threshold)
     if key is None and report.reason.startswith(RETRY):
+        first = report
         report, key = _attempt_key(synth, number, sign, requested / 2, actuators, vertex, threshold)
+        report.equilibria += first.equilibria
+        report.newton_steps += first.newton_steps
+        report.seconds += first.seconds
     return report, key
 
 
@@ -480,6 +500,7 @@ def _attempt_key(synth: Synthesizer, number, sign, requested, actuators, vertex,
     direction = sign * np.asarray(fap.direction)
     target = requested * unit * direction
     started = time.perf_counter()
+    work = synth.equilibria, synth.newton_steps
     fit = synth.fit(vertex, target, actuators)
     muscles, jaw, field_ = fit.muscles, fit.jaw, fit.field
     stats = synth.anatomy.last_stats
@@ -504,6 +525,8 @@ def _attempt_key(synth: Synthesizer, number, sign, requested, actuators, vertex,
         jaw={k: round(v, 5) for k, v in jaw.items()},
         dynamic_nodes=stats.dynamic_nodes if stats else 0,
         seconds=time.perf_counter() - started,
+        equilibria=synth.equilibria - work[0],
+        newton_steps=synth.newton_steps - work[1],
         converged=bool(stats.converged) if stats else True,
         **_checks(synth, field_, jaw),
     )
@@ -554,6 +577,7 @@ def _high_level_target(synth: Synthesizer, task: _HighLevelTask) -> tuple[MorphT
     muscles = {m: c for m, c in configuration.muscles.items() if m in synth.anatomy.muscles}
     name = (fapstream.VISEMES if what == "viseme" else fapstream.EXPRESSIONS)[number].name
     started = time.perf_counter()
+    work = synth.equilibria, synth.newton_steps
     # A configuration that folds the skin or enters bone on this mesh is played at half
     # strength (and again), never taken as it is.
     strength = 1.0
@@ -579,6 +603,8 @@ def _high_level_target(synth: Synthesizer, task: _HighLevelTask) -> tuple[MorphT
         "muscles": muscles_now,
         "jaw_open": jaw.get("open", 0.0),
         "seconds": round(time.perf_counter() - started, 3),
+        "equilibria": synth.equilibria - work[0],
+        "newton_steps": synth.newton_steps - work[1],
         "converged": bool(synth.anatomy.last_stats.converged),
         "strength": strength,
         **checks,
