@@ -39,6 +39,7 @@ from afm.builder.mapping import (
 )
 from afm.builder.params import BuilderParams
 from afm.builder.skull import JawPose
+from afm.builder.solver import SolveStats
 from afm.builder.workers import default_jobs, in_order
 from afm.model import (
     AnimatableFaceModel,
@@ -160,17 +161,13 @@ class Synthesizer:
         their linearised move)."""
         if actuator not in self._responses:
             a = self.anatomy
+            mass = a.params.solver.smallest_mass_term
             if actuator.startswith("jaw:"):
                 dof = actuator[4:]
                 probe = JAW_PROBE[dof]
-                nodes = a.linear_response(
-                    {}, self.pose({dof: probe}), mass=a.params.solver.smallest_mass_term
-                )
-                nodes = nodes / probe
+                nodes = a.linear_response({}, self.pose({dof: probe}), mass=mass) / probe
             else:
-                nodes = a.linear_response(
-                    {actuator: 1.0}, JawPose(), mass=a.params.solver.smallest_mass_term
-                )
+                nodes = a.linear_response({actuator: 1.0}, JawPose(), mass=mass)
             self._responses[actuator] = (
                 a.skin_positions(a.layers.positions + nodes) - a.skin.vertices
             )
@@ -311,7 +308,7 @@ class _Round(NamedTuple):
     cost: float  # squared miss plus the amounts' cost
     field: np.ndarray | None = None
     nodes: np.ndarray | None = None
-    stats: object = None
+    stats: SolveStats | None = None
 
 
 @dataclass
