@@ -104,10 +104,12 @@ class SolverParams:
     max_total_steps: int = 150
     #: Conjugate-gradient iterations per step, and their relative tolerance. Each step is a
     #: Newton step, so its linear system needs solving only well enough to reduce the residual
-    #: (an inexact Newton method, Dembo, Eisenstat and Steihaug 1982): 1e-2 takes as many steps as
-    #: 1e-8 with a third of the iterations.
+    #: (an inexact Newton method, Dembo, Eisenstat and Steihaug 1982): 1e-2 took as many steps as
+    #: 1e-8 with a third of the iterations, and 0.1, over a whole build of the 900-vertex head,
+    #: 6% more steps than 1e-2 with a quarter fewer iterations and a third fewer
+    #: refactorisations (0.2: 15% more steps, hardly fewer iterations).
     cg_iterations: int = 30
-    cg_tolerance: float = 1e-2
+    cg_tolerance: float = 0.1
     #: When a solve needs this many iterations, the system has drifted from the factorised one:
     #: factorise the current matrix for the steps that remain. (The factorisation leaves out the
     #: compressed springs' negative stiffness, so even a fresh one needs several iterations on a
