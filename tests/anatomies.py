@@ -8,7 +8,7 @@ import numpy as np
 from conftest import corpus_path
 
 import afm
-from afm.builder import build_anatomy
+from afm.builder import BuilderParams, SolverParams, build_anatomy
 from afm.topology import subdivide
 
 
@@ -54,6 +54,15 @@ def head_anatomy():
     parts, points, vertex_of = head_inputs()
     anatomy = build_anatomy(parts["skin"], points, eyes=[parts["eye_l"], parts["eye_r"]])
     return anatomy, vertex_of
+
+
+@cache
+def hurried_anatomy():
+    """The 500-vertex head with solves cut short at 10 steps, so that a strong contraction is
+    taken in load increments."""
+    parts, points, _ = head_inputs(500)
+    params = BuilderParams(solver=SolverParams(max_steps=10))
+    return build_anatomy(parts["skin"], points, params, eyes=[parts["eye_l"], parts["eye_r"]])
 
 
 def displacement(anatomy, moved: np.ndarray) -> np.ndarray:

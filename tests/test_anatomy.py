@@ -2,7 +2,14 @@
 
 import numpy as np
 import pytest
-from anatomies import candide_anatomy, candide_inputs, displacement, head_anatomy, head_inputs
+from anatomies import (
+    candide_anatomy,
+    candide_inputs,
+    displacement,
+    head_anatomy,
+    head_inputs,
+    hurried_anatomy,
+)
 
 import afm
 from afm.builder import JawPose, MissingFeaturePoints, build_anatomy
@@ -125,6 +132,22 @@ def test_a_solve_from_a_nearby_equilibrium_reaches_the_same_one_in_fewer_steps(f
     assert anatomy.last_stats.steps < cold_steps
     largest = np.linalg.norm(cold - anatomy.skin.vertices, axis=1).max()
     assert np.linalg.norm(warm - cold, axis=1).max() < 0.01 * largest
+
+
+def test_each_load_increment_is_the_equilibrium_of_its_fraction_of_the_load():
+    anatomy = hurried_anatomy()
+    contractions = {"zygomaticus_major_l": 1.0, "zygomaticus_major_r": 1.0}
+    final = anatomy.solve_nodes(contractions)
+    increments = anatomy.last_increments
+    fractions = [f for f, _ in increments]
+    assert anatomy.last_stats.converged and len(increments) == anatomy.last_stats.increments > 1
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0
+    assert np.array_equal(increments[-1][1], final)
+    rest = anatomy.layers.positions
+    largest = np.linalg.norm(final - rest, axis=1).max()
+    for fraction, nodes in increments[:-1]:
+        alone = anatomy.solve_nodes({m: c * fraction for m, c in contractions.items()})
+        assert np.linalg.norm(nodes - alone, axis=1).max() < 0.01 * largest
 
 
 def test_dynamic_set_holds_the_zone_of_influence(face):

@@ -5,20 +5,23 @@ from functools import cache
 
 import numpy as np
 import pytest
-from anatomies import candide_inputs, head_inputs
+from anatomies import candide_inputs, head_inputs, hurried_anatomy
 from click.testing import CliRunner
 from conftest import corpus_files
 
 import afm
 import fapstream
 import player
+from afm.builder import synthesis
 from afm.builder.inputs import BuildInputs, load_inputs, skin_problems
-from afm.builder.mapping import FAP_ACTIONS
+from afm.builder.mapping import FAP_ACTIONS, Configuration
 from afm.builder.synthesis import (
     FIT_ROUNDS,
     MAX_ANGLE,
     Synthesizer,
     _close_enough,
+    _high_level_target,
+    _HighLevelTask,
     synthesize,
 )
 from afm.cli import main
@@ -211,6 +214,39 @@ def test_the_model_plays_a_real_stream():
         stream = fapstream.read(path)
         block = player.Animator(model, stream).batch()
         assert np.isfinite(block).all() and block.shape[1] == model.n_vertices
+
+
+@pytest.mark.parametrize("passing", ["a load increment", "none"])
+def test_a_high_level_target_is_the_strongest_equilibrium_that_passes(monkeypatch, passing):
+    # A stand-in for the fold and bone checks that passes small moves only: the configuration
+    # at full strength fails, and so, in the second case, does every equilibrium.
+    anatomy = hurried_anatomy()
+    synth = Synthesizer(anatomy)
+    smile = Configuration(
+        "both cheeks up", {"zygomaticus_major_l": 1.0, "zygomaticus_major_r": 1.0}
+    )
+    synth.solve(smile.muscles, {})
+    increments = anatomy.last_increments
+    assert len(increments) > 1  # the solve went through lesser strengths (this test's premise)
+
+    def largest(nodes):
+        return np.linalg.norm(nodes - anatomy.layers.positions, axis=1).max()
+
+    fraction, nodes = increments[-2]  # the strongest of them
+    limit = 1.01 * largest(nodes) if passing != "none" else 0.0
+    monkeypatch.setattr(
+        synthesis,
+        "_checks",
+        lambda synth, nodes, jaw: {"inverted_triangles": largest(nodes) > limit},
+    )
+    _, entry = _high_level_target(synth, _HighLevelTask("expression", 1, smile, 0.0))
+    if passing == "none":  # full, half and a quarter strength solved; the weakest is kept
+        assert entry["equilibria"] == 3 and entry["strength"] == 0.25
+        assert entry["inverted_triangles"]
+    else:  # no second solve
+        assert entry["equilibria"] == 1 and entry["strength"] == fraction
+        assert not entry["inverted_triangles"] and entry["converged"]
+        assert entry["muscles"] == {m: c * fraction for m, c in smile.muscles.items()}
 
 
 def test_visemes_and_expressions_come_from_the_solver():

@@ -87,6 +87,9 @@ class Anatomy:
     _calibration: dict = field(default_factory=dict)
     last_stats: SolveStats | None = None
     last_nodes: np.ndarray | None = None
+    # The last solve's converged load increments, (fraction of the load, lattice nodes), in
+    # order: each is the equilibrium of the configuration at that fraction of its strength.
+    last_increments: list[tuple[float, np.ndarray]] = field(default_factory=list)
 
     # -- sizes -----------------------------------------------------------------------------------
 
@@ -210,11 +213,12 @@ class Anatomy:
                 warm=True,
             )
             if stats.converged:
-                self.last_stats = stats
+                self.last_stats, self.last_increments = stats, [(1.0, warm)]
                 return warm
             y, tried = rest.copy(), stats
         smallest = 1.0 / self.params.solver.max_increments
         budget = self.params.solver.max_total_steps
+        increments = []
         while done < 1.0 and total.steps < budget:
             step = min(step, 1.0 - done)
             fraction = done + step
@@ -231,6 +235,7 @@ class Anatomy:
                 self.params.solver,
                 self.force_scale,
                 self.fapu.MW0,
+                warm=done > 0,  # from the last increment's equilibrium, a nearby one
             )
             total.steps += stats.steps
             total.cg_iterations += stats.cg_iterations
@@ -239,6 +244,8 @@ class Anatomy:
             if stats.converged or step <= smallest:
                 total.increments += 1
                 done, y = fraction, trial
+                if stats.converged:
+                    increments.append((fraction, trial))
                 total.converged = stats.converged if done >= 1.0 else total.converged
                 if not stats.converged:
                     total.converged = False
@@ -251,7 +258,7 @@ class Anatomy:
         total.cg_iterations += tried.cg_iterations
         total.refactorisations += tried.refactorisations
         total.converged = total.converged and done >= 1.0
-        self.last_stats = total
+        self.last_stats, self.last_increments = total, increments
         return y
 
     def _constraints_at(self, jaw: JawPose, fraction: float) -> Constraints:

@@ -433,12 +433,13 @@ def _version() -> str:
     return afm.__version__
 
 
-def _checks(synth: Synthesizer, field_: np.ndarray, jaw: dict) -> dict:
-    """What must not happen in a target: triangles turned over, tissue inside bone or an eye."""
+def _checks(synth: Synthesizer, nodes: np.ndarray, jaw: dict) -> dict:
+    """What must not happen in a target (the lattice ``nodes`` at equilibrium, with the jaw
+    amounts ``jaw``): triangles turned over, tissue inside bone or an eye."""
     a = synth.anatomy
     skin = a.skin
     before = _triangle_normals(skin.vertices, skin.triangles)
-    after = _triangle_normals(skin.vertices + field_, skin.triangles)
+    after = _triangle_normals(a.skin_positions(nodes), skin.triangles)
     # A sliver of next to no area has no orientation to lose (meshes made by others have some).
     area = np.linalg.norm(before, axis=1)
     real = area > 1e-2 * np.median(area)
@@ -446,8 +447,8 @@ def _checks(synth: Synthesizer, field_: np.ndarray, jaw: dict) -> dict:
     tolerance = 1e-3 * a.fapu.MW0
     return {
         "inverted_triangles": int((((before * after).sum(axis=1) < 0) & real).sum()),
-        "inside_skull": int(len(a.inside_skull(a.last_nodes, tolerance, synth.pose(jaw)))),
-        "inside_eyes": int(len(a.inside_eyes(a.last_nodes, tolerance))),
+        "inside_skull": int(len(a.inside_skull(nodes, tolerance, synth.pose(jaw)))),
+        "inside_eyes": int(len(a.inside_eyes(nodes, tolerance))),
     }
 
 
@@ -525,7 +526,7 @@ def _attempt_key(synth: Synthesizer, number, sign, requested, actuators, vertex,
         equilibria=synth.equilibria - work[0],
         newton_steps=synth.newton_steps - work[1],
         converged=bool(stats.converged) if stats else True,
-        **_checks(synth, field_, jaw),
+        **_checks(synth, synth.anatomy.last_nodes, jaw),
     )
     if not report.converged:
         report.reason = f"{RETRY} was not reached within the solver's steps"
@@ -568,43 +569,77 @@ class _HighLevelTask(NamedTuple):
     threshold: float
 
 
+class _Equilibrium(NamedTuple):
+    """A high-level configuration's equilibrium at one strength."""
+
+    strength: float
+    nodes: np.ndarray
+    converged: bool
+
+
+HIGH_LEVEL_STRENGTHS = (1.0, 0.5, 0.25)  # the solves a configuration may take, strongest first
+
+
 def _high_level_target(synth: Synthesizer, task: _HighLevelTask) -> tuple[MorphTarget, dict]:
-    """One viseme or expression: its target and its entry in the report."""
+    """One viseme or expression: its target and its entry in the report.
+
+    A configuration that folds the skin or enters bone on this mesh is played at a lesser
+    strength, never taken as it is: the strongest equilibrium that passes the checks, among
+    the solves at full, half and a quarter strength and the load increments each solve went
+    through (equilibria of the configuration at fractions of that strength: what a slowly
+    growing contraction passes through). A solve is only made if it could be stronger than
+    the best so far. If none passes, the weakest solve is taken and the report says what is wrong.
+    """
     what, number, configuration, threshold = task
-    muscles = {m: c for m, c in configuration.muscles.items() if m in synth.anatomy.muscles}
+    a = synth.anatomy
+    muscles = {m: c for m, c in configuration.muscles.items() if m in a.muscles}
     name = (fapstream.VISEMES if what == "viseme" else fapstream.EXPRESSIONS)[number].name
     started = time.perf_counter()
     work = synth.equilibria, synth.newton_steps
-    # A configuration that folds the skin or enters bone on this mesh is played at half
-    # strength (and again), never taken as it is.
-    strength = 1.0
-    for attempt in range(3):
-        if attempt:
-            strength *= 0.5
-        muscles_now = {m: c * strength for m, c in muscles.items()}
-        jaw = (
-            {"open": configuration.jaw_open * strength}
-            if configuration.jaw_open and synth.anatomy.jaw
-            else {}
+
+    def jaw_at(strength: float) -> dict[str, float]:
+        return (
+            {"open": configuration.jaw_open * strength} if configuration.jaw_open and a.jaw else {}
         )
-        field_ = synth.solve(muscles_now, jaw)
-        checks = _checks(synth, field_, jaw)
-        if not any(checks.values()):
-            break  # (after the third try the report shows what is still wrong)
-    target = MorphTarget({synth.anatomy.skin.name: Displacement.from_dense(field_, threshold)})
+
+    def passes(candidate: _Equilibrium) -> bool:
+        checks = _checks(synth, candidate.nodes, jaw_at(candidate.strength))
+        return candidate.converged and not any(checks.values())
+
+    best: _Equilibrium | None = None  # the strongest that passes
+    for strength in HIGH_LEVEL_STRENGTHS:
+        if best is not None and best.strength >= strength:
+            break
+        synth.solve({m: c * strength for m, c in muscles.items()}, jaw_at(strength))
+        last = _Equilibrium(strength, a.last_nodes, bool(a.last_stats.converged))
+        increments = [
+            _Equilibrium(strength * f, nodes, True)
+            for f, nodes in reversed(a.last_increments)
+            if f < 1.0
+        ]
+        for candidate in [last, *increments]:  # strongest first
+            if best is not None and candidate.strength <= best.strength:
+                break
+            if passes(candidate):
+                best = candidate
+                break
+    chosen = best or last
+    jaw = jaw_at(chosen.strength)
+    field_ = a.skin_positions(chosen.nodes) - a.skin.vertices
+    target = MorphTarget({a.skin.name: Displacement.from_dense(field_, threshold)})
     entry = {
         "kind": what,
         "number": number,
         "name": name,
         "description": configuration.description,
-        "muscles": muscles_now,
+        "muscles": {m: c * chosen.strength for m, c in muscles.items()},
         "jaw_open": jaw.get("open", 0.0),
         "seconds": round(time.perf_counter() - started, 3),
         "equilibria": synth.equilibria - work[0],
         "newton_steps": synth.newton_steps - work[1],
-        "converged": bool(synth.anatomy.last_stats.converged),
-        "strength": strength,
-        **checks,
+        "converged": chosen.converged,
+        "strength": round(chosen.strength, 4),
+        **_checks(synth, chosen.nodes, jaw),
     }
     return target, entry
 
