@@ -119,6 +119,32 @@ def test_adaptive_solve_matches_the_full_solve(face, muscle):
     assert np.linalg.norm(adaptive - full, axis=1).max() < 0.04 * largest
 
 
+@pytest.mark.parametrize("motion", ["open", "thrust", "shift"])
+def test_adaptive_jaw_solve_matches_the_full_solve(face, motion):
+    # the jaw's dynamic set takes in the waves of all three of its motions (with opening's alone,
+    # a shift was 30% off on the 500-vertex head)
+    anatomy, _ = face
+    amount = {"open": 0.15, "thrust": 0.2 * anatomy.fapu.MW0, "shift": 0.2 * anatomy.fapu.MW0}
+    jaw = JawPose(**{motion: amount[motion]})
+    adaptive = anatomy.solve({}, jaw)
+    assert anatomy.last_stats.dynamic_nodes < len(anatomy.soft_nodes)
+    full = anatomy.solve({}, jaw, adaptive=False)
+    largest = np.linalg.norm(full - anatomy.skin.vertices, axis=1).max()
+    assert np.linalg.norm(adaptive - full, axis=1).max() < 0.04 * largest
+
+
+def test_preprocessing_does_not_depend_on_what_was_solved_before():
+    # A whole-lattice solve leaves factorisations behind; the dynamic sets and calibrations made
+    # after it are those of the rest state all the same (they once used the solve's own).
+    skin, points, _ = candide_inputs()
+    fresh, used = build_anatomy(skin, points), build_anatomy(skin, points)
+    used.solve({}, JawPose(open=0.2), adaptive=False)
+    assert np.array_equal(fresh.dynamic_set(jaw=True), used.dynamic_set(jaw=True))
+    for muscle in ("zygomaticus_major_l", "risorius_r"):
+        assert np.array_equal(fresh.dynamic_set(muscle), used.dynamic_set(muscle))
+        assert used.calibration(muscle) == pytest.approx(fresh.calibration(muscle), rel=1e-9)
+
+
 def test_a_solve_from_a_nearby_equilibrium_reaches_the_same_one_in_fewer_steps(face):
     # As a fit does: the equilibrium of 0.5, then 0.6 from it (its steps start as Newton steps).
     anatomy, _ = face

@@ -296,14 +296,21 @@ class Anatomy:
         if key not in self._dynamic_sets:
             if jaw:
                 zone_columns = np.flatnonzero(self.jaw.columns)
-                response = self.linear_response({}, JawPose(open=0.2))
+                # Each of the jaw's motions sends its own wave: thrust and shift pull the cheeks
+                # and the jaw's corners where opening hardly does.
+                mw = self.fapu.MW0
+                poses = (JawPose(open=0.2), JawPose(thrust=0.2 * mw), JawPose(shift=0.2 * mw))
+                responses = [self.linear_response({}, pose) for pose in poses]
             else:
                 zone_columns = np.unique(self.layers.column_of(self.muscles[muscle].nodes))
-                response = self.linear_response({muscle: 1.0}, JawPose(), calibrated=False)
-                self._calibrate(muscle, response)
-            moved = np.linalg.norm(response, axis=1)
-            waves = np.flatnonzero(moved > self.params.solver.wave_threshold * moved.max())
-            columns = self._grow(np.union1d(zone_columns, self.layers.column_of(waves)))
+                responses = [self.linear_response({muscle: 1.0}, JawPose(), calibrated=False)]
+                self._calibrate(muscle, responses[0])
+            waves = [zone_columns]
+            for response in responses:
+                moved = np.linalg.norm(response, axis=1)
+                near = np.flatnonzero(moved > self.params.solver.wave_threshold * moved.max())
+                waves.append(self.layers.column_of(near))
+            columns = self._grow(np.unique(np.concatenate(waves)))
             w = self.layers.n_columns
             self._dynamic_sets[key] = np.sort(
                 np.concatenate([layer * w + columns for layer in range(SKULL)])

@@ -274,8 +274,9 @@ class DynamicSystem:
         self.diagonal = diagonal[self.dynamic]  # the mass term, per node
         self.n_blocks = len(keys)
         self._factors: dict[float, object] = {}
-        # The last factorisation a solve needed (of a strained state): the next solve on this set,
-        # in a build usually from a nearby equilibrium, starts with it instead of the rest one.
+        # The last factorisation a solve needed (of the state it started from, or of a strained
+        # one): the next solve on this set, in a build usually from a nearby equilibrium, starts
+        # with it. The rest-state ones (`factor`) are the linearised responses' alone.
         self.recent: Callable[[np.ndarray], np.ndarray] | None = None
         self._elements: Elements | None = None
 
@@ -488,9 +489,11 @@ def equilibrium(
         blocks = now.stiffness or (elements.terms(now.x, layer, True)[2], load.stiffness(now.x))
         matrix = system.matrix(blocks[0].exact, blocks[1], mass=mass)
         if precondition is None:
-            precondition = system.recent or system.factor(
-                lambda mass, blocks=blocks: _definite(system, blocks, mass)
-            )
+            if system.recent is None:
+                # This state's own factorisation, not the system's rest-state one: those are the
+                # linearised responses' and must not depend on which solve came first.
+                system.recent = factorise(_definite(system, blocks, 1.0)).solve
+            precondition = system.recent
         dx, iterations = filtered_pcg(
             matrix,
             now.residual.reshape(-1),
