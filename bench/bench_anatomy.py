@@ -6,19 +6,28 @@ For the project's head at about 500, 900 and 2,200 vertices (the paper's kevin 4
 909 v and beta 2197 v) it prints TB, the time to build the anatomical model, beside the paper's
 figure, and the time to solve one muscle (the left zygomaticus major at half contraction, and the
 jaw opened by 0.1 rad) to equilibrium over the whole lattice and over its adaptive dynamic node
-set (after the dynamic set's one-off preprocessing, which is printed too). Each solve starts
-cold: the time includes building its system's sparsity pattern and factorisations.
+set (after the dynamic set's one-off preprocessing, which is printed too), with the adaptive
+solve's error against the full one (the largest difference, as a fraction of the largest move).
+A third row solves over the best set any preprocessing could find at a 3% error: the nodes the
+full solve itself moves by more than 3% of its largest move, the bound on the adaptive speed-up.
+Each solve is the best of three from cold: the time includes building its system's sparsity
+pattern and factorisations.
 """
 
 from __future__ import annotations
 
 import time
 
+import numpy as np
 from _common import print_table
 
 from afm.builder import JawPose, build_anatomy
+from afm.builder.tissue import SKULL
 from afm.head import generate_head
 from afm.model import Part
+
+#: The error the best possible dynamic set is allowed (the tests allow the adaptive solve 4%).
+ORACLE = 0.03
 
 PAPER_TB = {500: ("kevin", 498, 1.200), 900: ("joakim", 909, 2.344), 2200: ("beta", 2197, 6.250)}
 
@@ -27,6 +36,29 @@ def timed(function):
     start = time.perf_counter()
     result = function()
     return result, time.perf_counter() - start
+
+
+def cold_solve(anatomy, contractions, jaw, nodes) -> tuple[np.ndarray, float, object]:
+    """Equilibrium over the dynamic set ``nodes``, best time of three from cold: each run builds
+    its system's sparsity pattern and factorisations (the preprocessing leaves the whole
+    lattice's behind, which would favour the full solve)."""
+    best = float("inf")
+    for _ in range(3):
+        anatomy._systems.clear()
+        moved, seconds = timed(lambda: anatomy._equilibrium(contractions, jaw, nodes))
+        best = min(best, seconds)
+    return moved, best, anatomy.last_stats
+
+
+def oracle_set(anatomy, full: np.ndarray, largest: float) -> np.ndarray:
+    """The smallest dynamic set that keeps the error near `ORACLE`: the columns with a node that
+    the full solve itself moves by more than that fraction of its largest move. Known only after
+    the full solve, so no preprocessing can do better at that accuracy: the bound on the
+    adaptive speed-up."""
+    w = anatomy.layers.n_columns
+    moved = np.linalg.norm(full - anatomy.layers.positions, axis=1)[: SKULL * w]
+    columns = np.unique(np.flatnonzero(moved > ORACLE * largest) % w)
+    return np.sort(np.concatenate([layer * w + columns for layer in range(SKULL)]))
 
 
 def _steps(stats) -> str:
@@ -62,34 +94,37 @@ def measure(vertices: int) -> list[tuple]:
         ("zygomaticus_major_l 0.5", {"zygomaticus_major_l": 0.5}, None),
         ("jaw open 0.1 rad", {}, JawPose(open=0.1)),
     ):
-        _, pre = timed(lambda c=contractions, j=jaw: anatomy._adaptive_set(c, j or JawPose()))
-        # Both solves from cold: each builds its system's pattern and factorisations (the
-        # preprocessing above left the whole lattice's behind, which would favour the full solve).
-        anatomy._systems.clear()
-        _, adaptive = timed(lambda c=contractions, j=jaw: anatomy.solve(c, j))
-        adaptive_stats = anatomy.last_stats
-        anatomy._systems.clear()
-        _, full = timed(lambda c=contractions, j=jaw: anatomy.solve(c, j, adaptive=False))
-        full_stats = anatomy.last_stats
+        jaw = jaw or JawPose()
+        _, pre = timed(lambda c=contractions, j=jaw: anatomy._adaptive_set(c, j))
+        full, full_time, full_stats = cold_solve(anatomy, contractions, jaw, anatomy.soft_nodes)
+        rest = anatomy.layers.positions
+        largest = np.linalg.norm(full - rest, axis=1).max()
         rows.append(
             (
                 "",
                 f"{label}: full solve",
-                f"{full:.3f}",
+                f"{full_time:.3f}",
                 "",
                 f"{len(anatomy.soft_nodes)} nodes, {_steps(full_stats)}",
             )
         )
-        rows.append(
-            (
-                "",
-                f"  adaptive (+{pre:.3f} s once)",
-                f"{adaptive:.3f}",
-                "",
-                f"{adaptive_stats.dynamic_nodes} nodes, {_steps(adaptive_stats)}, "
-                f"{full / adaptive:.1f}x faster",
+        dynamic = anatomy._adaptive_set(contractions, jaw)
+        for what, nodes in (
+            (f"  adaptive (+{pre:.3f} s once)", dynamic),
+            (f"  best set at {ORACLE:.0%} error", oracle_set(anatomy, full, largest)),
+        ):
+            moved, seconds, stats = cold_solve(anatomy, contractions, jaw, nodes)
+            error = np.linalg.norm(moved - full, axis=1).max() / largest
+            rows.append(
+                (
+                    "",
+                    what,
+                    f"{seconds:.3f}",
+                    "",
+                    f"{len(nodes)} nodes, {_steps(stats)}, {full_time / seconds:.1f}x faster, "
+                    f"error {error:.1%}",
+                )
             )
-        )
     return rows
 
 

@@ -7,17 +7,20 @@ Builds an AFM of the project's head at about 500, 900 and 2,200 skin vertices (t
 beside the paper's figures (AthlonXP 2.14 GHz), with the ratios, how many keys were built, and
 the work: the nonlinear solves and their Newton steps (the same on any machine, unlike times).
 The targets are built by as many worker processes as there are CPUs (up to 4; ``--jobs``), and
-the smallest head once more by one process, the workers' baseline in the same run.
+the smallest head once more by one process, the workers' baseline in the same run. Last, each
+build's keys are solved once each from their final configurations (one process): what TAFM would
+be if a fit needed no more than one solve a key, the paper's way.
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 
 from _common import print_table
 
 from afm.builder.inputs import BuildInputs
-from afm.builder.synthesis import synthesize
+from afm.builder.synthesis import Synthesizer, synthesize
 from afm.builder.workers import default_jobs
 from afm.fapu import measure_fapu
 from afm.head import generate_head
@@ -39,7 +42,34 @@ def head_inputs(vertices: int) -> BuildInputs:
     return BuildInputs(parts, dict(head.fdps), measure_fapu(points), f"head {vertices}", "bench")
 
 
-def measure(vertices: int, jobs: int, label: str = "") -> tuple:
+def one_solve_a_key(inputs: BuildInputs, report) -> tuple[float, int]:
+    """Seconds and Newton steps to solve every built key once, in one process, from rest and
+    its final configuration, as if its contractions were known beforehand (the paper's way, one
+    solve a FAP): the floor of any fit with this solver. The preparation shared by all targets
+    (linearised responses, dynamic sets) is left out."""
+    synth = Synthesizer(inputs.anatomy())
+    synth.prepare()
+    a = synth.anatomy
+    seconds, steps = 0.0, 0
+    for key in report.keys:
+        if not key.supported:
+            continue
+        muscles = {}
+        for name, contraction in key.muscles.items():
+            if name.startswith("guide:"):  # guide:<column>:<axis>, registered as the build did
+                _, column, axis = name.split(":")
+                name = a.add_guide(a.layers.surface[int(column)], "xyz".index(axis))
+                a.dynamic_set(name)
+            muscles[name] = contraction
+        a.forget_systems()
+        start = time.perf_counter()
+        synth.solve(muscles, key.jaw)
+        seconds += time.perf_counter() - start
+        steps += a.last_stats.steps
+    return seconds, steps
+
+
+def measure(vertices: int, jobs: int, label: str = "", floor: bool = True) -> tuple:
     inputs = head_inputs(vertices)
     model, report = synthesize(inputs, jobs=jobs)
     name, paper_vertices, paper_tb, paper_tafm = PAPER.get(
@@ -47,6 +77,10 @@ def measure(vertices: int, jobs: int, label: str = "") -> tuple:
     )
     keys = sum(k.supported for k in report.keys)
     equilibria, newton_steps = report.work()
+    floor_text = "-"
+    if floor:
+        floor_seconds, floor_steps = one_solve_a_key(inputs, report)
+        floor_text = f"{floor_seconds:.1f} ({paper_tafm / floor_seconds:.1f}x, {floor_steps} steps)"
     return (
         f"{len(inputs.skin)} v ({name} {paper_vertices} v){label}",
         f"{report.tb:.2f}",
@@ -57,6 +91,7 @@ def measure(vertices: int, jobs: int, label: str = "") -> tuple:
         f"{paper_tafm / report.tafm:.2f}x",
         f"{keys} keys, {len(model.fap_targets)} FAPs + 20",
         f"{equilibria} / {newton_steps}",
+        floor_text,
     )
 
 
@@ -77,7 +112,7 @@ def main() -> None:
         rows.append(measure(vertices, args.jobs))
     if args.jobs > 1:
         # The same-run baseline of the workers: the smallest head built by one process.
-        rows.append(measure(min(args.vertices), 1, " (1 process)"))
+        rows.append(measure(min(args.vertices), 1, " (1 process)", floor=False))
     print_table(
         f"afm build ({args.jobs} worker processes): TB and TAFM beside the paper's Table 4",
         (
@@ -90,10 +125,15 @@ def main() -> None:
             "TAFM x",
             "targets",
             "solves / steps",
+            "keys solved once s",
         ),
         rows,
     )
     print("  target: at least 10x faster than the paper at the same vertex counts")
+    print(
+        "  keys solved once: every key's final configuration solved once from rest by one process"
+        " (its contractions known beforehand), the floor of any fit with this solver"
+    )
 
 
 if __name__ == "__main__":
