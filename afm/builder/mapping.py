@@ -178,8 +178,13 @@ def _both(**contractions: float) -> dict[str, float]:
 # Visemes by their mouth shapes (jaw opening in radians, calibrated contractions).
 VISEMES: dict[int, Configuration] = {
     1: Configuration("PP: lips pressed together", {OO: 0.6}),
+    # Not mentalis: placed by the paper's Table 1 (attachment below the chin) it pulls the lower
+    # lip down and back, and with orbicularis oris squeezing it the lip buckled (no equilibrium
+    # above 0.4 of the old configuration's strength, which showed the lower teeth).
     2: Configuration(
-        "FF: lower lip drawn in under the upper teeth", {**_both(mentalis=0.3), OO: 0.2}, 0.03
+        "FF: lower lip raised and tucked under the upper teeth (orbicularis oris), upper lip "
+        "lifted (levator labii superioris)",
+        {OO: 0.5, **_both(upper_lip=0.8)},
     ),
     3: Configuration("TH: tongue between the teeth, jaw a little open", {OO: 0.1}, 0.06),
     4: Configuration("DD: jaw slightly open, lips relaxed", {}, 0.07),
