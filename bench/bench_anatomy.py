@@ -22,7 +22,6 @@ import numpy as np
 from _common import print_table
 
 from afm.builder import JawPose, build_anatomy
-from afm.builder.tissue import SKULL
 from afm.head import generate_head
 from afm.model import Part
 
@@ -55,10 +54,10 @@ def oracle_set(anatomy, full: np.ndarray, largest: float) -> np.ndarray:
     the full solve itself moves by more than that fraction of its largest move. Known only after
     the full solve, so no preprocessing can do better at that accuracy: the bound on the
     adaptive speed-up."""
-    w = anatomy.layers.n_columns
-    moved = np.linalg.norm(full - anatomy.layers.positions, axis=1)[: SKULL * w]
-    columns = np.unique(np.flatnonzero(moved > ORACLE * largest) % w)
-    return np.sort(np.concatenate([layer * w + columns for layer in range(SKULL)]))
+    soft = anatomy.soft_nodes
+    moved = np.linalg.norm(full[soft] - anatomy.layers.positions[soft], axis=1)
+    columns = np.unique(anatomy.layers.column_of(soft[moved > ORACLE * largest]))
+    return np.sort(anatomy.layers.soft_nodes_of(columns))
 
 
 def _steps(stats) -> str:

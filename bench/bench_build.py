@@ -43,29 +43,21 @@ def head_inputs(vertices: int) -> BuildInputs:
 
 
 def one_solve_a_key(inputs: BuildInputs, report) -> tuple[float, int]:
-    """Seconds and Newton steps to solve every built key once, in one process, from rest and
-    its final configuration, as if its contractions were known beforehand (the paper's way, one
-    solve a FAP): the floor of any fit with this solver. The preparation shared by all targets
-    (linearised responses, dynamic sets) is left out."""
+    """Seconds and Newton steps to solve every built key once, in one process, from rest, with
+    its muscles and jaw as the build found them (known beforehand, the paper's way: one solve a
+    FAP): the floor of any fit with this solver. The report leaves the fits' guide forces out,
+    so these solves do without them; the preparation shared by all targets (linearised
+    responses, dynamic sets) is not timed."""
     synth = Synthesizer(inputs.anatomy())
     synth.prepare()
-    a = synth.anatomy
     seconds, steps = 0.0, 0
     for key in report.keys:
-        if not key.supported:
-            continue
-        muscles = {}
-        for name, contraction in key.muscles.items():
-            if name.startswith("guide:"):  # guide:<column>:<axis>, registered as the build did
-                _, column, axis = name.split(":")
-                name = a.add_guide(a.layers.surface[int(column)], "xyz".index(axis))
-                a.dynamic_set(name)
-            muscles[name] = contraction
-        a.forget_systems()
-        start = time.perf_counter()
-        synth.solve(muscles, key.jaw)
-        seconds += time.perf_counter() - start
-        steps += a.last_stats.steps
+        if key.supported:
+            synth.anatomy.forget_systems()
+            start = time.perf_counter()
+            synth.solve(key.muscles, key.jaw)
+            seconds += time.perf_counter() - start
+            steps += synth.anatomy.last_stats.steps
     return seconds, steps
 
 
@@ -131,8 +123,8 @@ def main() -> None:
     )
     print("  target: at least 10x faster than the paper at the same vertex counts")
     print(
-        "  keys solved once: every key's final configuration solved once from rest by one process"
-        " (its contractions known beforehand), the floor of any fit with this solver"
+        "  keys solved once: every key's muscles and jaw (as the build found them) solved once"
+        " from rest by one process, the floor of any fit with this solver"
     )
 
 

@@ -311,10 +311,7 @@ class Anatomy:
                 near = np.flatnonzero(moved > self.params.solver.wave_threshold * moved.max())
                 waves.append(self.layers.column_of(near))
             columns = self._grow(np.unique(np.concatenate(waves)))
-            w = self.layers.n_columns
-            self._dynamic_sets[key] = np.sort(
-                np.concatenate([layer * w + columns for layer in range(SKULL)])
-            )
+            self._dynamic_sets[key] = np.sort(self.layers.soft_nodes_of(columns))
         return self._dynamic_sets[key]
 
     def calibration(self, muscle: str) -> float:
@@ -702,7 +699,7 @@ def _constraints(layers: NodeLayers, tied: np.ndarray, eyes: list[Eyeball]) -> C
     columns = np.flatnonzero(tied)
     skull_points = layers.positions[SKULL * w + columns]
     outward = -layers.directions[columns]
-    nodes = np.concatenate([layer * w + columns for layer in range(SKULL)])
+    nodes = layers.soft_nodes_of(columns)
     constraints = Constraints(
         plane_nodes=nodes,
         plane_points=np.tile(skull_points, (SKULL, 1)),
@@ -712,7 +709,7 @@ def _constraints(layers: NodeLayers, tied: np.ndarray, eyes: list[Eyeball]) -> C
         near = np.flatnonzero(
             np.linalg.norm(layers.surface - eye.centre, axis=1) < 2.0 * eye.radius
         )
-        nodes = np.concatenate([layer * w + near for layer in range(SKULL)])
+        nodes = layers.soft_nodes_of(near)
         # A fitted sphere can graze the lids at rest (a cornea bulges): shrink it to clear them,
         # so that the rest state is an equilibrium.
         clearance = (

@@ -64,6 +64,10 @@ class NodeLayers:
     def column_of(self, nodes: np.ndarray) -> np.ndarray:
         return np.asarray(nodes) % self.n_columns
 
+    def soft_nodes_of(self, columns: np.ndarray) -> np.ndarray:
+        """The epidermal, dermal and hypodermal nodes of ``columns``, layer by layer."""
+        return np.concatenate([layer * self.n_columns + columns for layer in range(SKULL)])
+
 
 @dataclass
 class Springs:
