@@ -151,11 +151,25 @@ class Displacement:
         return out
 
 
+#: A target's jaw: (opening in radians, slide forward, slide sideways) in model units.
+JawAmounts = tuple[float, float, float]
+NO_JAW: JawAmounts = (0.0, 0.0, 0.0)
+
+
 @dataclass
 class MorphTarget:
-    """A deformation of the face: per part name, a sparse `Displacement`."""
+    """A deformation of the face: per part name, a sparse `Displacement`, and where the target
+    puts the jaw (`JawJoint`): the parts that ride on it move with the skin that was simulated
+    over it, at every weight."""
 
     displacements: dict[str, Displacement] = field(default_factory=dict)
+    jaw: JawAmounts = NO_JAW
+
+    def __post_init__(self) -> None:
+        jaw = tuple(float(x) for x in self.jaw)
+        if len(jaw) != 3 or not all(np.isfinite(jaw)):
+            raise ValueError(f"a target's jaw must be three finite numbers, got {self.jaw}")
+        self.jaw = jaw
 
 
 @dataclass
@@ -165,6 +179,7 @@ class MorphKey(MorphTarget):
     reference: float = 1.0
 
     def __post_init__(self) -> None:
+        super().__post_init__()
         if not np.isfinite(self.reference) or self.reference == 0:
             raise ValueError(f"a morph key needs a non-zero reference value, got {self.reference}")
 
@@ -199,6 +214,35 @@ class RigidChannel:
         self.per_unit = float(self.per_unit)
 
 
+@dataclass(frozen=True)
+class JawJoint:
+    """The mandible as the player moves it: the ``parts`` that ride on it (lower teeth, tongue)
+    turn by a frame's jaw opening about ``axis`` through ``pivot`` (positive: the chin goes
+    down), then slide along ``forward`` and ``sideways`` (unit vectors; sideways is towards the
+    face's right, as FAP 15). A frame's jaw amounts are the weighted sum of its targets' (each
+    target records the jaw it was simulated with), so the teeth stay with the tissue over them.
+    """
+
+    pivot: tuple[float, float, float]
+    axis: tuple[float, float, float]
+    forward: tuple[float, float, float]
+    sideways: tuple[float, float, float]
+    parts: tuple[str, ...]
+
+    def __post_init__(self) -> None:
+        for name in ("pivot", "axis", "forward", "sideways"):
+            value = np.asarray(getattr(self, name), dtype=np.float64)
+            if value.shape != (3,) or not np.all(np.isfinite(value)):
+                raise ValueError(f"jaw {name} must be three finite numbers")
+            if name != "pivot":
+                length = float(np.linalg.norm(value))
+                if not length > 0:
+                    raise ValueError(f"jaw {name} must be non-zero")
+                value = value / length
+            object.__setattr__(self, name, tuple(float(x) for x in value))
+        object.__setattr__(self, "parts", tuple(str(p) for p in self.parts))
+
+
 class AnimatableFaceModel:
     """A face that plays FAP streams: parts, feature points, FAPU, morph targets, rigid channels.
 
@@ -215,6 +259,8 @@ class AnimatableFaceModel:
     visemes, expressions : mapping
         Viseme number 1..14 / expression number 1..6 -> `MorphTarget`.
     rigid : list of RigidChannel
+    jaw : JawJoint or None
+        The mandible and the parts that ride on it, moved by the targets' jaw amounts.
     head_pivot : (3,) or None
         Centre of head rotation (FAPs 48-50); ``None`` if the model cannot turn its head.
     unsupported : mapping
@@ -232,6 +278,7 @@ class AnimatableFaceModel:
         visemes: Mapping[int, MorphTarget] | None = None,
         expressions: Mapping[int, MorphTarget] | None = None,
         rigid: list[RigidChannel] | None = None,
+        jaw: JawJoint | None = None,
         head_pivot: np.ndarray | None = None,
         unsupported: Mapping[int, str] | None = None,
         provenance: Mapping | None = None,
@@ -250,6 +297,7 @@ class AnimatableFaceModel:
         self.visemes = {int(n): t for n, t in (visemes or {}).items()}
         self.expressions = {int(n): t for n, t in (expressions or {}).items()}
         self.rigid = list(rigid or [])
+        self.jaw = jaw
         self.head_pivot = None if head_pivot is None else np.asarray(head_pivot, np.float64)
         self.unsupported = {int(n): str(why) for n, why in (unsupported or {}).items()}
         self.provenance = dict(provenance or {})
@@ -286,6 +334,10 @@ class AnimatableFaceModel:
                 )
             if not 3 <= channel.fap <= 68:
                 raise ValueError(f"rigid channels are for low-level FAPs, got FAP {channel.fap}")
+        if self.jaw is not None:
+            for part in self.jaw.parts:
+                if part not in self.parts:
+                    raise ValueError(f"the jaw names no part {part!r}")
         if self.head_pivot is not None and self.head_pivot.shape != (3,):
             raise ValueError(f"head_pivot must be (3,), got {self.head_pivot.shape}")
         for number in self.unsupported:
@@ -323,6 +375,13 @@ class AnimatableFaceModel:
         part, index = self.fdps[point]
         return self.parts[part].vertices[index].astype(np.float64)
 
+    def targets(self) -> list[MorphTarget]:
+        """Every morph target: the low-level keys (by FAP, then reference), the visemes, the
+        expressions."""
+        keys = [k for n in sorted(self.fap_targets) for k in self.fap_targets[n]]
+        high = [self.visemes[n] for n in sorted(self.visemes)]
+        return keys + high + [self.expressions[n] for n in sorted(self.expressions)]
+
     def supported_faps(self) -> list[int]:
         """Low-level FAPs that move something: by morph keys, rigid channels or head rotation."""
         numbers = set(self.fap_targets) | {c.fap for c in self.rigid}
@@ -350,7 +409,7 @@ class AnimatableFaceModel:
 
 
 def _targets_equal(a: MorphTarget, b: MorphTarget) -> bool:
-    if set(a.displacements) != set(b.displacements):
+    if set(a.displacements) != set(b.displacements) or a.jaw != b.jaw:
         return False
     return all(
         np.array_equal(a.displacements[p].indices, b.displacements[p].indices)
@@ -397,6 +456,7 @@ def _models_equal(a: AnimatableFaceModel, b: AnimatableFaceModel) -> bool:
         and set(a.expressions) == set(b.expressions)
         and all(_targets_equal(a.expressions[n], b.expressions[n]) for n in a.expressions)
         and a.rigid == b.rigid
+        and a.jaw == b.jaw
         and (
             (a.head_pivot is None and b.head_pivot is None)
             or (

@@ -9,7 +9,7 @@ import zipfile
 from pathlib import Path
 from typing import IO
 
-from afm import _afm_v1
+from afm import _afm_zip
 from afm.errors import AFMFormatError
 from afm.model import AnimatableFaceModel
 from fapstream._atomic import atomic_output
@@ -17,7 +17,7 @@ from fapstream._atomic import atomic_output
 #: Largest total size of the arrays that `load` unpacks, unless told otherwise (2 GiB).
 DEFAULT_MAX_BYTES = 2 * 1024**3
 _MANIFEST_LIMIT = 64 * 1024**2
-_READERS = {1: _afm_v1.read}
+_READERS = {version: _afm_zip.read for version in _afm_zip.VERSIONS}
 _LATEST = max(_READERS)
 
 
@@ -32,7 +32,7 @@ def save(model: AnimatableFaceModel, target: str | os.PathLike | IO[bytes]) -> N
 
 def _write(model: AnimatableFaceModel, handle: IO[bytes]) -> None:
     with zipfile.ZipFile(handle, "w", compression=zipfile.ZIP_DEFLATED, compresslevel=6) as archive:
-        _afm_v1.write(model, archive)
+        _afm_zip.write(model, archive)
 
 
 def load(
@@ -60,14 +60,14 @@ def load(
         raise AFMFormatError(f"cannot read: {error.strerror}", filename) from None
     try:
         archive = zipfile.ZipFile(io.BytesIO(data))
-    except _afm_v1.ARCHIVE_ERRORS as error:  # a damaged central directory raises any of these
+    except _afm_zip.ARCHIVE_ERRORS as error:  # a damaged central directory raises any of these
         raise AFMFormatError(
             f"not an .afm file (not a readable zip archive: {error})", filename
         ) from None
     with archive:
         manifest = _manifest(archive, filename)
         version = manifest.get("version")
-        if manifest.get("format") != _afm_v1.FORMAT:
+        if manifest.get("format") != _afm_zip.FORMAT:
             raise AFMFormatError(f"not an .afm file (format {manifest.get('format')!r})", filename)
         if not isinstance(version, int) or isinstance(version, bool) or version < 1:
             raise AFMFormatError(f"manifest: bad format version {version!r}", filename)
@@ -93,7 +93,7 @@ def _manifest(archive: zipfile.ZipFile, filename: str) -> dict:
         with archive.open(info) as handle:
             text = handle.read(_MANIFEST_LIMIT + 1)
         manifest = json.loads(text)
-    except _afm_v1.ARCHIVE_ERRORS as error:
+    except _afm_zip.ARCHIVE_ERRORS as error:
         raise AFMFormatError(f"manifest.json cannot be read: {error}", filename) from None
     if not isinstance(manifest, dict):
         raise AFMFormatError("manifest.json must hold an object", filename)

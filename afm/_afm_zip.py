@@ -1,7 +1,9 @@
-"""Version 1 of the .afm file: a zip archive of ``manifest.json`` and ``.npy`` members.
+"""The .afm file: a zip archive of ``manifest.json`` and ``.npy`` members.
 
-`write` lays a model out as members; `read` checks every field, shape, dtype and index while it
-builds the model back. The layout is documented in ``docs/afm-format.md``.
+`write` lays a model out as members (the newest version); `read` checks every field, shape, dtype
+and index while it builds the model back. The layout is documented in ``docs/afm-format.md``.
+Version 2 adds the jaw (`JawJoint`) and each target's jaw amounts to version 1; a version-1
+file reads as a model without a jaw (its jaw-following parts move by their rigid channels).
 """
 
 from __future__ import annotations
@@ -17,9 +19,11 @@ import numpy as np
 from afm.errors import AFMFormatError
 from afm.fapu import Fapu
 from afm.model import (
+    NO_JAW,
     ROLES,
     AnimatableFaceModel,
     Displacement,
+    JawJoint,
     Material,
     MorphKey,
     MorphTarget,
@@ -27,7 +31,8 @@ from afm.model import (
     RigidChannel,
 )
 
-VERSION = 1
+VERSION = 2
+VERSIONS = (1, 2)
 FORMAT = "afmplay-afm"
 
 #: What reading a damaged zip member can raise (bad CRC or lengths, an unknown or encrypted method).
@@ -52,6 +57,9 @@ def write(model: AnimatableFaceModel, archive: zipfile.ZipFile) -> None:
         np.save(buffer, np.ascontiguousarray(array), allow_pickle=False)
         archive.writestr(member, buffer.getvalue())
         return member
+
+    def jaw_entry(target: MorphTarget) -> dict:
+        return {} if target.jaw == NO_JAW else {"jaw": list(target.jaw)}
 
     def target_entry(prefix: str, target: MorphTarget) -> list[dict]:
         out = []
@@ -105,6 +113,7 @@ def write(model: AnimatableFaceModel, archive: zipfile.ZipFile) -> None:
                     {
                         "reference": key.reference,
                         "displacements": target_entry(f"fap/{number}/key{k}", key),
+                        **jaw_entry(key),
                     }
                     for k, key in enumerate(keys)
                 ],
@@ -112,11 +121,11 @@ def write(model: AnimatableFaceModel, archive: zipfile.ZipFile) -> None:
             for number, keys in sorted(model.fap_targets.items())
         ],
         "visemes": [
-            {"viseme": n, "displacements": target_entry(f"viseme/{n}", t)}
+            {"viseme": n, "displacements": target_entry(f"viseme/{n}", t), **jaw_entry(t)}
             for n, t in sorted(model.visemes.items())
         ],
         "expressions": [
-            {"expression": n, "displacements": target_entry(f"expression/{n}", t)}
+            {"expression": n, "displacements": target_entry(f"expression/{n}", t), **jaw_entry(t)}
             for n, t in sorted(model.expressions.items())
         ],
         "rigid": [
@@ -130,6 +139,15 @@ def write(model: AnimatableFaceModel, archive: zipfile.ZipFile) -> None:
             }
             for c in model.rigid
         ],
+        "jaw": None
+        if model.jaw is None
+        else {
+            "pivot": list(model.jaw.pivot),
+            "axis": list(model.jaw.axis),
+            "forward": list(model.jaw.forward),
+            "sideways": list(model.jaw.sideways),
+            "parts": list(model.jaw.parts),
+        },
         "head_pivot": None if model.head_pivot is None else model.head_pivot.tolist(),
         "unsupported": {str(n): why for n, why in sorted(model.unsupported.items())},
         "provenance": model.provenance,
@@ -262,9 +280,16 @@ def _read(
     archive: zipfile.ZipFile, manifest: dict, filename: str, max_bytes: int
 ) -> AnimatableFaceModel:
     reader = _Reader(archive, filename, max_bytes)
+    has_jaw = manifest["version"] >= 2
 
     def get(obj, key, kinds, where, optional=False):
         return _get(obj, key, kinds, where, filename, optional)
+
+    def jaw_of(entry: dict, where: str) -> tuple[float, float, float]:
+        if not has_jaw:
+            return NO_JAW
+        value = get(entry, "jaw", list, where, optional=True)
+        return NO_JAW if value is None else _vector(value, f"{where}.jaw", filename)
 
     def each(key: str, where: str) -> list:
         return get(manifest, key, list, where)
@@ -357,6 +382,7 @@ def _read(
             keys.append(
                 MorphKey(
                     displacements(get(key, "displacements", list, at), f"{at}.displacements"),
+                    jaw_of(key, at),
                     reference,
                 )
             )
@@ -368,7 +394,8 @@ def _read(
             where = f"{table}[{k}]"
             number = get(entry, field, int, where)
             high_level[table][number] = MorphTarget(
-                displacements(get(entry, "displacements", list, where), f"{where}.displacements")
+                displacements(get(entry, "displacements", list, where), f"{where}.displacements"),
+                jaw_of(entry, where),
             )
     rigid = []
     for k, entry in enumerate(each("rigid", "manifest")):
@@ -382,6 +409,19 @@ def _read(
                 pivot=_vector(get(entry, "pivot", list, where), f"{where}.pivot", filename),
                 per_unit=float(get(entry, "per_unit", (int, float), where)),
             )
+        )
+    jaw = None
+    entry = get(manifest, "jaw", dict, "manifest", optional=True) if has_jaw else None
+    if entry is not None:
+        parts_of_jaw = get(entry, "parts", list, "jaw")
+        if not all(isinstance(p, str) for p in parts_of_jaw):
+            raise reader.fail("jaw.parts: expected a list of part names")
+        jaw = JawJoint(
+            pivot=_vector(get(entry, "pivot", list, "jaw"), "jaw.pivot", filename),
+            axis=_vector(get(entry, "axis", list, "jaw"), "jaw.axis", filename),
+            forward=_vector(get(entry, "forward", list, "jaw"), "jaw.forward", filename),
+            sideways=_vector(get(entry, "sideways", list, "jaw"), "jaw.sideways", filename),
+            parts=tuple(parts_of_jaw),
         )
     head_pivot = get(manifest, "head_pivot", list, "manifest", optional=True)
     fdps = {}
@@ -413,6 +453,7 @@ def _read(
         visemes=high_level["visemes"],
         expressions=high_level["expressions"],
         rigid=rigid,
+        jaw=jaw,
         head_pivot=None
         if head_pivot is None
         else np.array(_vector(head_pivot, "head_pivot", filename)),
