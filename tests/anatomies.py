@@ -58,10 +58,10 @@ def head_anatomy():
 
 @cache
 def hurried_anatomy():
-    """The 500-vertex head with solves cut short at 10 steps, so that a strong contraction is
-    taken in load increments."""
+    """The 500-vertex head with solves cut short at 6 steps, so that a strong contraction is
+    taken in load increments (with the skin's bending stiffness, 10 steps solved it whole)."""
     parts, points, _ = head_inputs(500)
-    params = BuilderParams(solver=SolverParams(max_steps=10))
+    params = BuilderParams(solver=SolverParams(max_steps=6))
     return build_anatomy(parts["skin"], points, params, eyes=[parts["eye_l"], parts["eye_r"]])
 
 

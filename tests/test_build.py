@@ -143,7 +143,7 @@ def test_a_direction_that_only_guide_forces_move_is_left_out():
     (inward,) = [k for k in report.keys if k.fap == 6 and k.sign < 0]
     assert not inward.supported and "guide forces alone" in inward.reason
     assert not any(inward.muscles.values()) and not inward.jaw
-    assert [k.reference > 0 for k in model.fap_targets[6]] == [True]
+    assert model.fap_targets[6] and all(k.reference > 0 for k in model.fap_targets[6])
 
 
 def test_the_report_counts_each_targets_solves_and_steps():
@@ -163,8 +163,9 @@ def test_the_report_counts_each_targets_solves_and_steps():
 
 
 def test_played_reference_value_moves_the_point_by_its_reference():
+    # without the player's contact pass, which may push a key's lips apart where they meet
     model, report = head_build()
-    rig = player.Rig(model)
+    rig = player.Rig(model, contact=False)
     for key in report.keys:
         if not key.supported:
             continue
@@ -198,7 +199,7 @@ def test_rigid_parts_and_unsupported_faps_are_recorded():
     model, report = head_build()
     channels = {(c.fap, c.part) for c in model.rigid}
     assert {(23, "eye_l"), (24, "eye_r"), (25, "eye_l"), (27, "eye_l")} <= channels
-    assert (3, "teeth_lower") in channels and (3, "tongue") in channels
+    assert model.jaw is not None and {"teeth_lower", "tongue"} <= set(model.jaw.parts)
     assert model.head_pivot is not None
     for number in (29, 43, 65, 68):
         assert number in model.unsupported
@@ -380,7 +381,8 @@ def test_afm_build_refuses_a_tangled_skin(tmp_path):
 
 def test_the_upper_eyelid_closes_for_a_blink():
     model, report = head_build()
-    (key,) = [k for k in report.keys if k.fap == 19 and k.sign > 0]
+    # the first key up the range is the one at the FAP's reference value
+    key = [k for k in report.keys if k.fap == 19 and k.sign > 0][0]
     assert key.supported, key.reason
     assert key.reference >= 0.5 * key.requested_reference  # at least half of 700 IRISD units
     assert any(k.reference > 0 for k in model.fap_targets[19])

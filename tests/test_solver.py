@@ -143,10 +143,11 @@ def test_a_strongly_compressed_lattice_reaches_equilibrium():
 
 
 def test_lip_contact_pushes_only_where_the_lips_overlap():
-    contact = LipContact(np.array([[0, 1], [2, 3]]), 5.0, np.array([0.0, 1.0, 0.0]))
+    contact = LipContact(np.array([[0, 1], [2, 3]]), np.array([5.0, 5.0]), np.array([0.0, 1.0, 0.0]))
+    every = np.arange(2)
     # pair (0, 1): the upper node 0.3 below the lower one; pair (2, 3): apart
     x = np.array([[0.1, -0.3, 0.2], [0.0, 0.0, 0.0], [1.0, 0.5, 0.0], [1.0, 0.0, 0.1]])
-    push, energy, blocks = contact.terms(x, contact.pairs, True)
+    push, energy, blocks = contact.terms(x, every, True)
     forces = pair_forces(contact.pairs, push, len(x))
     assert energy == pytest.approx(0.5 * 5.0 * 0.3**2)
     np.testing.assert_allclose(forces[0], [0.0, 1.5, 0.0])  # pushed up
@@ -154,7 +155,7 @@ def test_lip_contact_pushes_only_where_the_lips_overlap():
     assert not forces[2:].any() and not blocks[1].any()
 
     def force(y):
-        return pair_forces(contact.pairs, contact.terms(y, contact.pairs, False)[0], len(y))
+        return pair_forces(contact.pairs, contact.terms(y, every, False)[0], len(y))
 
     jacobian = numeric_jacobian(force, x)
     np.testing.assert_allclose(jacobian[:3, :3], blocks[0], atol=1e-6)

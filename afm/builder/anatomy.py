@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -18,7 +18,16 @@ from afm.builder import muscles as M
 from afm.builder.geometry import fit_sphere
 from afm.builder.lips import LipContact, lip_contact
 from afm.builder.params import BuilderParams
-from afm.builder.skull import Eyeball, Jaw, JawPose, below_the_bite, build_jaw
+from afm.builder.skull import (
+    AnchorPull,
+    BoneAnchors,
+    Eyeball,
+    Jaw,
+    JawPose,
+    above_the_bite,
+    below_the_bite,
+    build_jaw,
+)
 from afm.builder.solver import (
     Constraints,
     DynamicSystem,
@@ -29,10 +38,12 @@ from afm.builder.tissue import (
     DERMIS,
     HYPODERMIS,
     SKULL,
+    Hinges,
     NodeLayers,
     Springs,
     Tetrahedra,
     connect,
+    hinges,
     node_masses,
     place_nodes,
     tetrahedra,
@@ -40,9 +51,8 @@ from afm.builder.tissue import (
 from afm.errors import AFMError
 from afm.fapu import Fapu, measure_fapu
 from afm.model import Part
+from afm.mouth import lip_sides
 from afm.topology import weld
-
-INNER_LIP_CHAIN = (("2.5",), ("2.7", "2.9"), ("2.2", "2.3"), ("2.6", "2.8"), ("2.4",))
 
 
 class MissingFeaturePoints(AFMError):
@@ -80,6 +90,8 @@ class Anatomy:
     diagonal: np.ndarray  # (N,) mass term of the implicit step
     force_scale: float
     lip_contact: LipContact | None = None
+    hinges: Hinges | None = None
+    jaw_anchors: BoneAnchors | None = None
     skipped_muscles: dict[str, list[str]] = field(default_factory=dict)
     build_seconds: float = 0.0
     _systems: dict = field(default_factory=dict)
@@ -178,12 +190,10 @@ class Anatomy:
         start: np.ndarray | None = None,
     ) -> np.ndarray:
         system = self._system(dynamic)
-        x = self.layers.positions.copy()
-        constraints = self.constraints
-        if not jaw.is_rest:
-            x, constraints = self._move_jaw(x, jaw)
+        x, constraints, anchors = self._move_jaw(self.layers.positions.copy(), jaw)
         load = M.MuscleLoad(
-            [(self.muscles[name], c * self.calibration(name)) for name, c in contractions.items()]
+            [(self.muscles[name], c * self.calibration(name)) for name, c in contractions.items()],
+            anchors=anchors,
         )
 
         # Large moves are taken in increments, each starting from the last (load continuation):
@@ -230,8 +240,7 @@ class Anatomy:
                 self.springs,
                 self.tets,
                 self.params.layers,
-                load.scaled(fraction),
-                constraints if fraction == 1.0 else self._constraints_at(jaw, fraction),
+                *((load, constraints) if fraction == 1.0 else self._load_at(load, jaw, fraction)),
                 self.params.solver,
                 self.force_scale,
                 self.fapu.MW0,
@@ -261,29 +270,39 @@ class Anatomy:
         self.last_stats, self.last_increments = total, increments
         return y
 
-    def _constraints_at(self, jaw: JawPose, fraction: float) -> Constraints:
-        if jaw.is_rest:
-            return self.constraints
+    def _load_at(
+        self, load: M.MuscleLoad, jaw: JawPose, fraction: float
+    ) -> tuple[M.MuscleLoad, Constraints]:
+        """The load and the constraints at ``fraction`` of the way: the muscles at that share
+        of their contraction, the jaw (its constraints and anchors) at that share of its pose."""
         partial = JawPose(jaw.open * fraction, jaw.thrust * fraction, jaw.shift * fraction)
-        return self._move_jaw(self.layers.positions.copy(), partial)[1]
+        _, constraints, anchors = self._move_jaw(self.layers.positions.copy(), partial)
+        return load.scaled(fraction, anchors), constraints
 
-    def _move_jaw(self, x: np.ndarray, pose: JawPose) -> tuple[np.ndarray, Constraints]:
-        """Skull nodes over the jaw move with it; so do their skull constraints."""
+    def _move_jaw(
+        self, x: np.ndarray, pose: JawPose
+    ) -> tuple[np.ndarray, Constraints, AnchorPull | None]:
+        """Skull nodes over the jaw move with it; so do their skull constraints and the tissue's
+        anchors to it."""
+        if pose.is_rest or self.jaw is None:
+            rest = None if self.jaw_anchors is None else self.jaw_anchors.at_rest()
+            return x, self.constraints, rest
         rotation, translation = self.jaw.transform(pose)
         w = self.layers.n_columns
         columns = np.flatnonzero(self.jaw.columns)
         skull = SKULL * w + columns
         x[skull] = x[skull] @ rotation.T + translation
         c = self.constraints
-        on_jaw = self.jaw.columns[c.plane_nodes % w]
+        on_jaw = c.plane_on_jaw
         points = c.plane_points.copy()
         normals = c.plane_normals.copy()
         points[on_jaw] = points[on_jaw] @ rotation.T + translation
         normals[on_jaw] = normals[on_jaw] @ rotation.T
-        moved = Constraints(
-            c.plane_nodes, points, normals, c.sphere_nodes, c.sphere_centres, c.sphere_radii
+        moved = replace(c, plane_points=points, plane_normals=normals)
+        anchors = (
+            None if self.jaw_anchors is None else self.jaw_anchors.moved(rotation, translation)
         )
-        return x, moved
+        return x, moved, anchors
 
     # -- adaptive node sets ----------------------------------------------------------------------
 
@@ -305,10 +324,12 @@ class Anatomy:
                 zone_columns = np.unique(self.layers.column_of(self.muscles[muscle].nodes))
                 responses = [self.linear_response({muscle: 1.0}, JawPose(), calibrated=False)]
                 self._calibrate(muscle, responses[0])
+            solver = self.params.solver
+            threshold = solver.jaw_wave_threshold if jaw else solver.wave_threshold
             waves = [zone_columns]
             for response in responses:
                 moved = np.linalg.norm(response, axis=1)
-                near = np.flatnonzero(moved > self.params.solver.wave_threshold * moved.max())
+                near = np.flatnonzero(moved > threshold * moved.max())
                 waves.append(self.layers.column_of(near))
             columns = self._grow(np.unique(np.concatenate(waves)))
             self._dynamic_sets[key] = np.sort(self.layers.soft_nodes_of(columns))
@@ -358,19 +379,22 @@ class Anatomy:
         if calibrated:
             contractions = {m: c * self.calibration(m) for m, c in contractions.items()}
         system = self._system(self.soft_nodes)
-        x = self.layers.positions.copy()
-        if not jaw.is_rest:
-            x, _ = self._move_jaw(x, jaw)
+        x, _, anchors = self._move_jaw(self.layers.positions.copy(), jaw)
         elements = system.elements(self.springs, self.tets)
         forces, _, _ = elements.terms(x, self.params.layers, False)
+        rest_anchors = None if anchors is None else self.jaw_anchors.at_rest().blocks()
         solve = system.factor(
             lambda mass: system.matrix(
                 elements.terms(self.layers.positions, self.params.layers, True)[2].definite,
+                rest_anchors,
                 mass=mass,
             ),
             mass,
         )
-        forces += M.MuscleLoad([(self.muscles[n], c) for n, c in contractions.items()]).forces(x)
+        load = M.MuscleLoad(
+            [(self.muscles[n], c) for n, c in contractions.items()], anchors=anchors
+        )
+        forces += load.forces(x)
         out = np.zeros_like(x)
         out[system.dynamic] = solve(forces[system.dynamic].reshape(-1)).reshape(-1, 3)
         out[SKULL * self.layers.n_columns :] = (
@@ -394,6 +418,7 @@ class Anatomy:
                 self.tets.nodes,
                 self.diagonal,
                 self.lip_contact,
+                self.hinges,
             )
         self._systems[key] = system  # last = most recently used
         whole = self.soft_nodes.tobytes()
@@ -446,54 +471,15 @@ class Anatomy:
         return c.plane_nodes[gap < -tolerance]
 
     def inside_eyes(self, nodes: np.ndarray, tolerance: float = 0.0) -> np.ndarray:
-        found = []
-        for eye in self.eyes:
-            soft = self.soft_nodes
-            distance = np.linalg.norm(nodes[soft] - eye.centre, axis=1)
-            found.append(soft[distance < eye.radius - tolerance])
+        """Soft nodes closer to an eyeball's centre than they may come, beyond ``tolerance``."""
+        c = self.constraints
+        found = [
+            members[np.linalg.norm(nodes[members] - centre, axis=1) < radii - tolerance]
+            for members, centre, radii in zip(
+                c.sphere_nodes, c.sphere_centres, c.sphere_radii, strict=True
+            )
+        ]
         return np.concatenate(found) if found else np.zeros(0, np.int64)
-
-
-def lip_sides(
-    vertices: np.ndarray, triangles: np.ndarray, points: Mapping[str, np.ndarray], mw0: float
-) -> np.ndarray:
-    """(V,) 1 for vertices on the mouth slit's upper lip, 2 on its lower lip, 0 elsewhere.
-
-    When the lips meet in a row of coincident vertices (a closed mouth), welding them would sew the
-    upper lip to the lower one; the side of a slit vertex is where its triangles lie.
-    """
-    chain = []
-    for names in INNER_LIP_CHAIN:
-        present = [points[n] for n in names if n in points]
-        if present:
-            chain.append(np.mean(present, axis=0))
-    sides = np.zeros(len(vertices), np.int64)
-    if len(chain) < 3:
-        return sides
-    chain = np.array(chain)
-    tolerance = 0.04 * mw0
-    near = np.zeros(len(vertices), bool)
-    height = np.zeros(len(vertices))  # of the slit line under each vertex
-    for a, b in zip(chain[:-1], chain[1:], strict=True):
-        ab = b - a
-        t = np.clip((vertices - a) @ ab / (ab @ ab), 0.0, 1.0)
-        foot = a + t[:, None] * ab
-        close = np.linalg.norm(vertices - foot, axis=1) < tolerance
-        height[close] = foot[close, 1]
-        near |= close
-    # The corners themselves join the lips: those may weld.
-    for corner in chain[[0, -1]]:
-        near &= np.linalg.norm(vertices - corner, axis=1) > tolerance
-    centroids = vertices[triangles].mean(axis=1)[:, 1]
-    above = np.zeros(len(vertices))
-    count = np.zeros(len(vertices))
-    for k in range(3):
-        np.add.at(above, triangles[:, k], centroids)
-        np.add.at(count, triangles[:, k], 1.0)
-    mean = above / np.maximum(count, 1)
-    sides[near & (mean >= height)] = 1
-    sides[near & (mean < height)] = 2
-    return sides
 
 
 def build_anatomy(
@@ -503,11 +489,13 @@ def build_anatomy(
     *,
     fapu: Fapu | None = None,
     eyes: list[Part] | None = None,
+    mouth: list[Part] | None = None,
     allow_missing: bool = False,
 ) -> Anatomy:
     """Build the anatomical model of ``skin`` from its feature points (name -> position).
 
-    Raises `MissingFeaturePoints` naming the points and the muscles (or the jaw) that need them,
+    ``eyes`` are the eyeball parts the lids slide over, ``mouth`` the teeth and the tongue the
+    lips rest on (both kept out of the tissue). Raises `MissingFeaturePoints` naming the points and the muscles (or the jaw) that need them,
     unless ``allow_missing``: then those muscles are left out (``anatomy.skipped_muscles``).
     """
     start = time.perf_counter()
@@ -552,15 +540,23 @@ def build_anatomy(
             params.jaw.joint_from_ear,
             params.jaw.glide,
         )
-        # The mouth's own walls (cavity columns) below the bite belong to the jaw as well.
+        # The mouth's own walls (cavity columns) below the bite belong to the jaw as well, and
+        # so does its floor where it faces up (at the back of the mouth a ray up from the floor
+        # meets no palate, so those columns do not count as cavity walls); those above the bite
+        # (the palate) do not, whatever a ray from them meets.
         inside = below_the_bite(points, jaw.joints, layers.surface, 0.02 * fapu.MW0)
-        jaw.columns |= layers.cavity & inside
+        jaw.columns |= inside & (layers.cavity | (layers.normals[:, 1] > 0.5))
+        palate = layers.cavity & above_the_bite(points, jaw.joints, layers.surface, 0.02 * fapu.MW0)
+        jaw.columns &= ~palate
 
     # Lips and cheeks are not tied to bone (paper 3.3), nor are eyelids (an eyeball lies under
-    # them), cavity walls or thin tissue. Over the jaw, though, the chin and lower cheeks stay on the bone, or
-    # the jaw could not carry them; only the lips themselves float there.
+    # them), cavity walls or thin tissue. Over the jaw, though, the chin and lower cheeks stay on
+    # the bone, or the jaw could not carry them; only the lips themselves float there. The palate
+    # and the upper gums lie on the maxilla.
     zone = {name: np.unique(layers.column_of(m.nodes)) for name, m in muscles.items()}
     free = layers.cavity.copy()
+    if jaw is not None:
+        free &= ~palate
     for name in M.LIP_AND_CHEEK_MUSCLES & set(zone):
         free[zone[name]] = True
     if jaw is not None:
@@ -580,7 +576,7 @@ def build_anatomy(
     for eye in eyes or []:
         centre, radius = fit_sphere(eye.vertices)
         eyeballs.append(Eyeball(centre, radius))
-    constraints = _constraints(layers, tied, eyeballs)
+    constraints = _constraints(layers, tied, jaw, eyeballs, list(mouth or []), fapu.MW0)
 
     masses = node_masses(layers)
     force_scale = float(np.median(springs.stiffness))
@@ -610,11 +606,36 @@ def build_anatomy(
             columns_of_vertices,
             layers.positions[: layers.n_columns],
             force_scale / float(np.median(springs.rest)),
+            fapu.MW0,
         ),
+        hinges=hinges(layers, params.layers) if params.layers.bending_stiffness > 0 else None,
+        jaw_anchors=_mouth_anchors(layers, jaw, tied, params),
         skipped_muscles={k: v for k, v in lacking.items()},
     )
     anatomy.build_seconds = time.perf_counter() - start
     return anatomy
+
+
+def _mouth_anchors(
+    layers: NodeLayers, jaw: Jaw | None, tied: np.ndarray, params: BuilderParams
+) -> BoneAnchors | None:
+    """The tissue bound to the bones of the mouth (`skull.BoneAnchors`): the hypodermis of the
+    outer skin over the jaw, and every soft layer of the mouth's own walls where they are tied,
+    the floor and gums on the jaw, the palate on the maxilla (the mucosa there is thin and bound
+    to the bone through all its layers)."""
+    if jaw is None or params.jaw.anchor_stiffness <= 0:
+        return None
+    outer = np.flatnonzero(tied & jaw.columns & ~layers.cavity)
+    inner = np.flatnonzero(tied & layers.cavity)
+    nodes = np.concatenate([HYPODERMIS * layers.n_columns + outer, layers.soft_nodes_of(inner)])
+    columns = layers.column_of(nodes)
+    stiffness = (
+        params.jaw.anchor_stiffness
+        * params.layers.epidermis_stiffness
+        * layers.areas[columns]
+        / layers.depth[columns]
+    )
+    return BoneAnchors(nodes, layers.positions[nodes].copy(), stiffness, jaw.columns[columns])
 
 
 def _place_muscles(layers: NodeLayers, points, params: BuilderParams, lacking) -> dict:
@@ -694,24 +715,42 @@ def _both_layers(
     return np.concatenate([hypodermal, dermal]), np.concatenate([share, share])
 
 
-def _constraints(layers: NodeLayers, tied: np.ndarray, eyes: list[Eyeball]) -> Constraints:
+def _constraints(
+    layers: NodeLayers,
+    tied: np.ndarray,
+    jaw: Jaw | None,
+    eyeballs: list[Eyeball],
+    mouth: list[Part],
+    mw0: float,
+) -> Constraints:
+    """The bone under the tied columns, the eyeballs under the lids and the teeth (and tongue)
+    behind the lips, as surfaces the tissue may not enter."""
     w = layers.n_columns
     columns = np.flatnonzero(tied)
     skull_points = layers.positions[SKULL * w + columns]
     outward = -layers.directions[columns]
     nodes = layers.soft_nodes_of(columns)
+    on_jaw = np.zeros(len(nodes), bool) if jaw is None else jaw.columns[nodes % w]
+    planes = [(nodes, np.tile(skull_points, (SKULL, 1)), np.tile(outward, (SKULL, 1)), on_jaw)]
+    teeth = _teeth_planes(layers, mouth, 0.15 * mw0, skip=nodes)
+    planes += teeth
     constraints = Constraints(
-        plane_nodes=nodes,
-        plane_points=np.tile(skull_points, (SKULL, 1)),
-        plane_normals=np.tile(outward, (SKULL, 1)),
+        plane_nodes=np.concatenate([p[0] for p in planes]),
+        plane_points=np.concatenate([p[1] for p in planes]),
+        plane_normals=np.concatenate([p[2] for p in planes]),
+        plane_on_jaw=np.concatenate([p[3] for p in planes]),
+        plane_sticky=np.ones(sum(len(p[0]) for p in planes), bool),
     )
-    for eye in eyes:
+    for eye in eyeballs:
         near = np.flatnonzero(
             np.linalg.norm(layers.surface - eye.centre, axis=1) < 2.0 * eye.radius
         )
         nodes = layers.soft_nodes_of(near)
         # A fitted sphere can graze the lids at rest (a cornea bulges): shrink it to clear them,
-        # so that the rest state is an equilibrium.
+        # so that the rest state is an equilibrium. (A radius per node, as large as the drawn
+        # eye or a node's rest distance, left nodes at their limits at rest, and a smile's
+        # orbicularis oculi chattered against them without converging; the player keeps the
+        # drawn eye out of the lids, `player.contact`.)
         clearance = (
             np.linalg.norm(layers.positions[nodes] - eye.centre, axis=1).min()
             if len(nodes)
@@ -720,5 +759,46 @@ def _constraints(layers: NodeLayers, tied: np.ndarray, eyes: list[Eyeball]) -> C
         eye.radius = min(eye.radius, 0.999 * float(clearance))
         constraints.sphere_nodes.append(nodes)
         constraints.sphere_centres.append(eye.centre)
-        constraints.sphere_radii.append(eye.radius)
+        constraints.sphere_radii.append(np.full(len(nodes), eye.radius))
     return constraints
+
+
+def _teeth_planes(
+    layers: NodeLayers, mouth: list[Part], reach: float, skip: np.ndarray | None = None
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Half-spaces that keep the tissue out of the teeth and the tongue: each soft node within
+    ``reach`` of one of them may not pass the tangent plane at that part's nearest vertex, which
+    moves with the jaw for the lower teeth and the tongue (a node on bone may be held by both).
+    Without them the lips in front of the teeth are held by nothing: a jaw key drew the lower
+    teeth through the lower lip."""
+    from scipy.spatial import cKDTree
+
+    from afm.topology import vertex_normals
+
+    soft = np.arange(SKULL * layers.n_columns)
+    if skip is not None:
+        soft = np.setdiff1d(soft, skip)
+    if not mouth:
+        return []
+    x = layers.positions[soft]
+    best = np.full(len(soft), np.inf)
+    chosen = np.full(len(soft), -1)
+    found = []
+    for k, part in enumerate(mouth):
+        vertices = part.vertices.astype(np.float64)
+        distance, vertex = cKDTree(vertices).query(x)
+        closer = distance < best
+        best[closer], chosen[closer] = distance[closer], k
+        found.append((vertices, vertex_normals(vertices, part.triangles), vertex))
+    planes = []
+    for k, part in enumerate(mouth):
+        mine = np.flatnonzero((chosen == k) & (best < reach))
+        vertices, normals, vertex = found[k]
+        point, normal = vertices[vertex[mine]], normals[vertex[mine]]
+        # Facing the node at rest, which must lie outside: a node already inside is left free.
+        gap = np.einsum("ij,ij->i", x[mine] - point, normal)
+        outside = gap > 0
+        mine, point, normal = mine[outside], point[outside], normal[outside]
+        rides = part.role in ("teeth_lower", "tongue")
+        planes.append((soft[mine], point, normal, np.full(len(mine), rides)))
+    return planes

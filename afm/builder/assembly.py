@@ -145,6 +145,102 @@ def tetrahedron_terms(
     return energy
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _dihedral(x, a, b, c, d, gradient) -> float:
+    """The signed angle between the normals of triangles (a, b, c) and (b, a, d) about the edge
+    a -> b, and its gradient (4, 3) with respect to a, b, c and d (written into ``gradient``).
+
+    The opposite corners move along their triangles' normals, by 1 over their heights above the
+    edge; the edge's ends take the opposite, shared in proportion to where the corners project
+    onto the edge (so that a translation or a rotation of the four leaves the angle as it is).
+    """
+    e = np.empty(3)
+    n1 = np.empty(3)
+    n2 = np.empty(3)
+    ac = np.empty(3)
+    bd = np.empty(3)
+    for i in range(3):
+        e[i] = x[b, i] - x[a, i]
+        ac[i] = x[c, i] - x[a, i]
+        bd[i] = x[d, i] - x[b, i]
+    # n1 = e x (c - a), n2 = (a - b) x (d - b) = -e x (d - b): both outward for a consistently
+    # oriented surface
+    n1[0] = e[1] * ac[2] - e[2] * ac[1]
+    n1[1] = e[2] * ac[0] - e[0] * ac[2]
+    n1[2] = e[0] * ac[1] - e[1] * ac[0]
+    n2[0] = -(e[1] * bd[2] - e[2] * bd[1])
+    n2[1] = -(e[2] * bd[0] - e[0] * bd[2])
+    n2[2] = -(e[0] * bd[1] - e[1] * bd[0])
+    length2 = e[0] * e[0] + e[1] * e[1] + e[2] * e[2]
+    length = np.sqrt(length2)
+    a1 = n1[0] * n1[0] + n1[1] * n1[1] + n1[2] * n1[2]  # (twice the area)^2
+    a2 = n2[0] * n2[0] + n2[1] * n2[1] + n2[2] * n2[2]
+    cross0 = n1[1] * n2[2] - n1[2] * n2[1]
+    cross1 = n1[2] * n2[0] - n1[0] * n2[2]
+    cross2 = n1[0] * n2[1] - n1[1] * n2[0]
+    sine = (cross0 * e[0] + cross1 * e[1] + cross2 * e[2]) / max(length, 1e-300)
+    cosine = n1[0] * n2[0] + n1[1] * n2[1] + n1[2] * n2[2]
+    angle = np.arctan2(sine, cosine)
+    # where c and d project onto the edge, as fractions of it from a
+    sc = (ac[0] * e[0] + ac[1] * e[1] + ac[2] * e[2]) / max(length2, 1e-300)
+    sd = (
+        (x[d, 0] - x[a, 0]) * e[0] + (x[d, 1] - x[a, 1]) * e[1] + (x[d, 2] - x[a, 2]) * e[2]
+    ) / max(length2, 1e-300)
+    for i in range(3):
+        gc = -length * n1[i] / max(a1, 1e-300)
+        gd = -length * n2[i] / max(a2, 1e-300)
+        gradient[2, i] = gc
+        gradient[3, i] = gd
+        gradient[0, i] = -(1.0 - sc) * gc - (1.0 - sd) * gd
+        gradient[1, i] = -sc * gc - sd * gd
+    return angle
+
+
+@njit(cache=True, nogil=True)
+def hinge_terms(
+    x: np.ndarray,
+    nodes: np.ndarray,
+    rest: np.ndarray,
+    weight: np.ndarray,
+    slots: np.ndarray,
+    forces: np.ndarray,
+    exact: np.ndarray,
+    definite: np.ndarray,
+) -> float:
+    """Bending of a thin shell over the surface's inner edges (Grinspun et al., Discrete Shells,
+    2003): each hinge (a, b, c, d) has the energy 1/2 w (theta - theta_rest)^2 of its dihedral
+    angle's change. Adds its forces and its Gauss-Newton blocks (w g_i g_j^T, g = d theta / dx;
+    definite, so the same in both matrices); returns its energy. Slots as a tetrahedron's."""
+    energy = 0.0
+    blocks = exact.shape[0] > 0
+    g = np.empty((4, 3))
+    for h in range(nodes.shape[0]):
+        angle = _dihedral(x, nodes[h, 0], nodes[h, 1], nodes[h, 2], nodes[h, 3], g)
+        change = angle - rest[h]
+        # the change of an angle, the short way round
+        if change > np.pi:
+            change -= 2.0 * np.pi
+        elif change < -np.pi:
+            change += 2.0 * np.pi
+        energy += 0.5 * weight[h] * change * change
+        for m in range(4):
+            for i in range(3):
+                forces[nodes[h, m], i] -= weight[h] * change * g[m, i]
+        if not blocks:
+            continue
+        for m in range(4):
+            for n in range(4):
+                target = slots[h, 4 * m + n]
+                if target < 0:
+                    continue
+                for i in range(3):
+                    for j in range(3):
+                        value = weight[h] * g[m, i] * g[n, j]
+                        exact[target, 3 * i + j] += value
+                        definite[target, 3 * i + j] += value
+    return energy
+
+
 @njit(cache=True, nogil=True)
 def add_pair_blocks(
     slots: np.ndarray, blocks: np.ndarray, exact: np.ndarray, definite: np.ndarray

@@ -58,6 +58,12 @@ class BuildInputs:
     def eyes(self) -> list[Part]:
         return [p for p in self.parts.values() if p.role in ("eye_l", "eye_r")]
 
+    def mouth(self) -> list[Part]:
+        """The teeth and the tongue: what the lips rest on."""
+        return [
+            p for p in self.parts.values() if p.role in ("teeth_upper", "teeth_lower", "tongue")
+        ]
+
     def anatomy(self, params=None, allow_missing: bool = False):
         from afm.builder.anatomy import build_anatomy
 
@@ -67,6 +73,7 @@ class BuildInputs:
             params,
             fapu=self.fapu,
             eyes=self.eyes(),
+            mouth=self.mouth(),
             allow_missing=allow_missing,
         )
 

@@ -41,10 +41,14 @@ class FapAction:
 #: Largest calibrated contraction the fit may ask of a muscle (a sphincter closes its orifice
 #: before that: beyond about 0.35 the lips or lids would pass through each other, which the
 #: lattice cannot resolve), and the jaw's range (radians for opening, fractions of MW0 for thrust
-#: and shift).
+#: and shift): an adult mandible opens by about 0.5 rad (40-50 mm between the incisors, with
+#: the condyles' glide), protrudes by 8-10 mm, retrudes by 1-2 and moves 8-10 mm to either side.
 MAX_CONTRACTION = 0.8
 MAX_SPHINCTER = 0.35
-JAW_LIMITS = {"open": (0.0, 0.35), "thrust": (-0.1, 0.4), "shift": (-0.2, 0.2)}
+JAW_LIMITS = {"open": (0.0, 0.45), "thrust": (-0.04, 0.2), "shift": (-0.2, 0.2)}
+#: A guide force pushes at most this many units (a unit moves the skin by a tenth of MW0 in the
+#: linearised response): it stands in for a muscle the map lacks, and a muscle saturates.
+GUIDE_LIMIT = 1.5
 
 OO = "orbicularis_oris"
 
@@ -55,7 +59,8 @@ def _sided(side: str, *names: str) -> tuple[str, ...]:
 
 def _lip_actions() -> dict[int, FapAction]:
     actions: dict[int, FapAction] = {
-        # jaw (3, 14, 15): open is a hinge and a glide; thrust helps the chin drop straight down
+        # jaw (3, 14, 15): open is the hinge and the glide of the condyles (`skull.Jaw`); a
+        # little thrust (within the jaw's limits) turns the chin's arc, down and back, downwards
         3: FapAction(400, Actuators(jaw=("open", "thrust"))),
         14: FapAction(150, Actuators(jaw=("thrust",))),
         15: FapAction(150, Actuators(jaw=("shift",)), Actuators(jaw=("shift",))),
@@ -135,6 +140,43 @@ def _face_actions() -> dict[int, FapAction]:
 
 
 FAP_ACTIONS: dict[int, FapAction] = {**_lip_actions(), **_face_actions()}
+
+#: How far up its range each FAP is simulated, in FAP units, for (negative, positive) values:
+#: about the largest values that real streams drive it to (Xface, VREng and Greta files, the
+#: sample streams; `../shared/mpeg4/NOTES.md` section 6), within what a face can do. The build
+#: adds keys above the reference value, doubling it, up to this (`key_ladder`), and stops where
+#: the anatomy saturates; the player holds the last key's shape beyond it.
+FAP_RANGES: dict[int, tuple[float, float]] = {
+    3: (0, 1024),  # jaw: 23 mm at the chin on an adult (streams: 713)
+    14: (0, 300),  # jaw thrust: 7 mm
+    15: (300, 300),  # jaw shift (MW): 15 mm
+    **{n: (360, 360) for n in (4, 8, 9, 51, 55, 56)},  # upper lip: 8 mm down or up
+    **{n: (1000, 360) for n in (5, 10, 11, 52, 57, 58)},  # lower lip: 22 mm down with the jaw
+    **{n: (300, 300) for n in (6, 7, 53, 54)},  # lip corners' stretch (MW): 15 mm
+    **{n: (400, 400) for n in (12, 13, 59, 60)},  # lip corners up or down: 9 mm
+    16: (300, 400),  # lower lip forward
+    17: (300, 400),  # upper lip forward
+    18: (300, 300),  # chin
+    **{n: (400, 1024) for n in (19, 20)},  # upper lids (IRISD): closed at 1024
+    **{n: (300, 300) for n in (21, 22)},  # lower lids
+    **{n: (450, 450) for n in range(31, 37)},  # eyebrows (ENS): 17 mm
+    **{n: (150, 150) for n in (37, 38)},  # eyebrows drawn together
+    **{n: (300, 300) for n in (41, 42)},  # cheeks
+    **{n: (150, 150) for n in (61, 62, 63)},  # nose
+}
+
+
+def key_ladder(number: int, sign: int, reference: float) -> list[float]:
+    """The requested values of a FAP's keys in one direction (positive amounts): the reference
+    value, then doubling, then the FAP's range (`FAP_RANGES`)."""
+    top = FAP_RANGES.get(number, (reference, reference))[0 if sign < 0 else 1]
+    values = [reference]
+    while values[-1] * 2 < top:
+        values.append(values[-1] * 2)
+    if top > values[-1] * 1.25:
+        values.append(top)
+    return values
+
 
 #: FAPs no muscle of the model can perform, and why (the paper's reference value -1).
 CANNOT = {

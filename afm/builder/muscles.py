@@ -17,6 +17,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from afm.builder.skull import AnchorPull
+
 Points = Mapping[str, np.ndarray]
 
 
@@ -273,28 +275,34 @@ def _string_stiffness(
 @dataclass
 class MuscleLoad:
     """The pull of the active muscles (and guides), each at its contraction, times ``fraction``
-    of the load: its forces, its potential energy and its stiffness, for the solver."""
+    of the load, and of the tissue's anchors to a moving bone (`skull.AnchorPull`, where the
+    jaw is at that fraction of its pose): its forces, its potential energy and its stiffness,
+    for the solver."""
 
     active: list[tuple[LinearMuscle | SphincterMuscle | GuideForce, float]]
     fraction: float = 1.0
+    anchors: AnchorPull | None = None
 
-    def scaled(self, fraction: float) -> MuscleLoad:
-        return MuscleLoad(self.active, fraction)
+    def scaled(self, fraction: float, anchors: AnchorPull | None = None) -> MuscleLoad:
+        return MuscleLoad(self.active, fraction, anchors)
 
     def forces(self, positions: np.ndarray) -> np.ndarray:
-        out = np.zeros_like(positions)
+        out = np.zeros_like(positions) if self.anchors is None else self.anchors.forces(positions)
         for muscle, contraction in self.active:
             nodes, forces = muscle.forces(positions, contraction * self.fraction)
             np.add.at(out, nodes, forces)
         return out
 
     def energy(self, positions: np.ndarray) -> float:
-        return sum(m.energy(positions, c * self.fraction) for m, c in self.active)
+        energy = 0.0 if self.anchors is None else self.anchors.energy(positions)
+        return energy + sum(m.energy(positions, c * self.fraction) for m, c in self.active)
 
     def stiffness(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(nodes, (n, 3, 3) blocks): -d force / d position at each pulled node (a node may
         appear once per muscle that pulls it)."""
         parts = [m.stiffness(positions, c * self.fraction) for m, c in self.active]
+        if self.anchors is not None:
+            parts.append(self.anchors.blocks())
         if not parts:
             return np.zeros(0, np.int64), np.zeros((0, 3, 3))
         return np.concatenate([n for n, _ in parts]), np.concatenate([b for _, b in parts])

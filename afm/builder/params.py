@@ -36,6 +36,9 @@ class LayerParams:
     #: Volume preservation (Lee, Terzopoulos and Waters): the bulk modulus of each tetrahedron,
     #: relative to the epidermis modulus.
     bulk_modulus: float = 2.0
+    #: Bending rigidity of the epidermis (`tissue.Hinges`): a thin plate's E t^3 / 12, written
+    #: as the springs' E t times this fraction of the tissue thickness squared.
+    bending_stiffness: float = 0.03
     #: Biphasic springs (paper Fig. 2a): strain above which collagen fibres are straight, and the
     #: stiffness ratio above it.
     strain_threshold: float = 0.15
@@ -118,6 +121,10 @@ class SolverParams:
     #: Adaptive simulation (paper 3.4): nodes that move more than this fraction of the largest
     #: move in the preprocessing step join a muscle's dynamic set.
     wave_threshold: float = 0.01
+    #: The jaw's own threshold: its bone anchors pull the whole hypodermis over it, so its wave
+    #: runs further, and at 0.01 a thrust solved on the set was 4.4% off the whole-lattice solve
+    #: on the 900-vertex head (2.6% at 0.005, for 15% more dynamic nodes).
+    jaw_wave_threshold: float = 0.005
 
 
 @dataclass(frozen=True)
@@ -129,6 +136,10 @@ class JawParams:
     #: (joint to chin): the condyles slide about 15-20 mm forward in a full opening of about
     #: 0.5 rad, so that the chin drops instead of swinging back into the throat.
     glide: float = 0.35
+    #: The deep tissue over the mandible is bound to it (`skull.BoneAnchors`): each of those
+    #: hypodermal nodes is held to its place on the bone by a spring of this stiffness times
+    #: its column's area over its depth, relative to the epidermis modulus.
+    anchor_stiffness: float = 10.0
 
 
 @dataclass(frozen=True)

@@ -10,6 +10,7 @@ import numpy as np
 
 from afm.builder.geometry import ray_triangle_distances
 from afm.errors import AFMError
+from afm.model import JawJoint
 from afm.transforms import rotation_matrices
 
 
@@ -57,15 +58,35 @@ class Jaw:
         """(R, t) with moved = R @ p + t for points on the jaw."""
         rotation = rotation_matrices(self.axis, np.array([pose.open]))[0]
         sideways = -self.axis  # FAP 15 is positive towards the face's right
-        forward = np.cross(self.axis, np.array([0.0, 1.0, 0.0]))
-        forward /= np.linalg.norm(forward)
-        if forward[2] < 0:
-            forward = -forward
+        forward = self.forward
         # Opening is a hinge and a glide: the condyles slide forward on the joint as the jaw turns,
         # which is why the chin drops rather than swinging back into the throat.
         thrust = pose.thrust + self.glide * pose.open * self.length
         translation = self.pivot - rotation @ self.pivot + thrust * forward + pose.shift * sideways
         return rotation, translation
+
+    @property
+    def forward(self) -> np.ndarray:
+        """Unit vector of thrust: across the joint axis, level, out of the face."""
+        forward = np.cross(self.axis, np.array([0.0, 1.0, 0.0]))
+        forward /= np.linalg.norm(forward)
+        return forward if forward[2] >= 0 else -forward
+
+    def amounts(self, pose: JawPose) -> tuple[float, float, float]:
+        """The pose as the player's jaw moves it (`afm.JawJoint`): the opening, and the slides
+        forward (thrust and the condyles' glide) and sideways, in model units."""
+        forward = pose.thrust + self.glide * pose.open * self.length
+        return (float(pose.open), float(forward), float(pose.shift))
+
+    def joint(self, parts: tuple[str, ...]) -> JawJoint:
+        """The jaw for the player, carrying ``parts``."""
+        return JawJoint(
+            pivot=tuple(self.pivot),
+            axis=tuple(self.axis),
+            forward=tuple(self.forward),
+            sideways=tuple(-self.axis),
+            parts=parts,
+        )
 
 
 _JAW_POINTS = ("2.1", "2.11", "2.12", "2.13", "2.14", "8.3", "8.4", "2.3", "8.2")
@@ -135,20 +156,89 @@ def build_jaw(
 def below_the_bite(
     points: Mapping[str, np.ndarray], joints: np.ndarray, surface: np.ndarray, margin: float
 ) -> np.ndarray:
-    """(W,) surface vertices below the plane through the jaw joints and the mouth slit, between
-    the joints and in front of them: inside the mouth, the floor, the lower gums and the inner
+    """(W,) surface vertices below the bite, between the jaw joints and in front of them: inside
+    the mouth, the floor, the lower gums and the inner
     lower lip ride on the jaw too, though no ray from the outer skin reaches them."""
-    slit = np.mean([points[n] for n in ("2.2", "2.3") if n in points], axis=0)
-    axis = joints[0] - joints[1]
-    normal = np.cross(axis, slit - joints.mean(axis=0))
-    normal /= np.linalg.norm(normal)
-    if normal[1] < 0:
-        normal = -normal  # pointing up, away from the jaw
-    below = (surface - slit) @ normal < -margin
+    height, between, in_front = _bite(points, joints, surface)
+    above_chin = surface[:, 1] > points["2.1"][1] - margin
+    return (height < -margin) & between & in_front & above_chin
+
+
+def above_the_bite(
+    points: Mapping[str, np.ndarray], joints: np.ndarray, surface: np.ndarray, margin: float
+) -> np.ndarray:
+    """(W,) surface vertices above the bite plane, between the jaw joints, in front of them and
+    below the nose's base (9.15): inside the mouth, the palate and the upper gums, which lie on
+    the maxilla (a jaw opening pulled the free palate down into the upper teeth)."""
+    height, between, in_front = _bite(points, joints, surface)
+    below_nose = surface[:, 1] < points["9.15"][1] if "9.15" in points else True
+    return (height > margin) & between & in_front & below_nose
+
+
+def _bite(points, joints, surface) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each vertex's height over the bite (the occlusal plane: level, through the mouth slit, or
+    between the incisors' edges 9.10 and 9.11 where the teeth have them), and whether it lies
+    between the joints and in front of them. (A plane through the joints, which sit well above
+    the teeth, put the back of the palate below the bite.)"""
+    incisors = [points[n] for n in ("9.10", "9.11") if n in points]
+    lips = [points[n] for n in ("2.2", "2.3") if n in points]
+    bite = np.mean(incisors if len(incisors) == 2 else lips, axis=0)
     between = np.abs(surface[:, 0]) < np.abs(joints[:, 0]).max()
     in_front = surface[:, 2] > joints[:, 2].max()
-    above_chin = surface[:, 1] > points["2.1"][1] - margin
-    return below & between & in_front & above_chin
+    return surface[:, 1] - bite[1], between, in_front
+
+
+@dataclass(frozen=True)
+class BoneAnchors:
+    """Deep tissue bound to a bone that moves: each node held to the point of the bone where it
+    sits at rest by a zero-length spring (``stiffness`` per node, force per unit of distance).
+
+    The lattice's hypodermis-to-bone springs resist only a change of their length, and their
+    diagonals a little shear, which lets the bone slide under the tissue: opened or thrust
+    forward, the jaw left the chin's skin behind (on the sample head the chin followed 70% of the
+    bone's opening and 30% of its thrust) and the lower teeth, which move with the bone, came
+    through the skin of the lower lip. The soft tissue of the chin and the jaw line is bound to
+    the mandible (its periosteum, the insertions of mentalis and the depressors), so those nodes
+    are anchored to it; so is the mucosa of the mouth's floor and gums, and that of the palate
+    to the maxilla (dragged by the opening jaw, it came down into the upper teeth).
+    """
+
+    nodes: np.ndarray  # (n,)
+    rest: np.ndarray  # (n, 3)
+    stiffness: np.ndarray  # (n,)
+    on_jaw: np.ndarray  # (n,) bool: anchored to the mandible (else to the maxilla, which stays)
+
+    def moved(self, rotation: np.ndarray, translation: np.ndarray) -> AnchorPull:
+        """The pull of the anchors with the jaw moved by ``rotation`` and ``translation``."""
+        targets = self.rest.copy()
+        targets[self.on_jaw] = self.rest[self.on_jaw] @ rotation.T + translation
+        return AnchorPull(self.nodes, targets, self.stiffness)
+
+    def at_rest(self) -> AnchorPull:
+        return AnchorPull(self.nodes, self.rest, self.stiffness)
+
+
+@dataclass(frozen=True)
+class AnchorPull:
+    """Zero-length springs from ``nodes`` to ``targets``: forces, energy and (constant) stiffness,
+    as a `muscles.MuscleLoad` has them."""
+
+    nodes: np.ndarray
+    targets: np.ndarray
+    stiffness: np.ndarray
+
+    def forces(self, positions: np.ndarray) -> np.ndarray:
+        out = np.zeros_like(positions)
+        out[self.nodes] = self.stiffness[:, None] * (self.targets - positions[self.nodes])
+        return out
+
+    def energy(self, positions: np.ndarray) -> float:
+        offset = positions[self.nodes] - self.targets
+        return float(0.5 * (self.stiffness * (offset**2).sum(axis=1)).sum())
+
+    def blocks(self) -> tuple[np.ndarray, np.ndarray]:
+        """(nodes, (n, 3, 3) blocks k I of -d force / d position)."""
+        return self.nodes, self.stiffness[:, None, None] * np.eye(3)[None]
 
 
 @dataclass

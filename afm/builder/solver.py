@@ -36,22 +36,31 @@ from typing import NamedTuple
 
 import numpy as np
 
-from afm.builder.assembly import add_pair_blocks, spring_terms, tetrahedron_terms
+from afm.builder.assembly import add_pair_blocks, hinge_terms, spring_terms, tetrahedron_terms
 from afm.builder.lips import LipContact
 from afm.builder.params import LayerParams, SolverParams
+from afm.builder.tissue import Hinges
 
 
 @dataclass
 class Constraints:
-    """Surfaces nodes may not enter: half-spaces (a point and an outward normal per node) and
-    spheres. Skull-layer nodes and nodes outside the dynamic set are fixed outright."""
+    """Surfaces nodes may not enter: half-spaces (a point and an outward normal per node: the
+    bone under a column, the teeth in front of a lip) and spheres (eyeballs, with a radius per
+    node). Skull-layer nodes and nodes outside the dynamic set are fixed outright.
+    ``plane_on_jaw`` says which half-spaces move with the jaw (the bone of the columns over it,
+    the lower teeth)."""
 
     plane_nodes: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
     plane_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     plane_normals: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     sphere_nodes: list[np.ndarray] = field(default_factory=list)
     sphere_centres: list[np.ndarray] = field(default_factory=list)
-    sphere_radii: list[float] = field(default_factory=list)
+    sphere_radii: list[np.ndarray] = field(default_factory=list)
+    plane_on_jaw: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    #: Which half-spaces hold a node that touched them last step until it is ``band`` away
+    #: (`contacts`): the bone, over which tissue slides. Not the teeth, which move away from
+    #: the tissue as often as into it (held, a lip would stick to a tooth).
+    plane_sticky: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
 
     def contacts(
         self, x: np.ndarray, slack: float, held: np.ndarray | None = None, band: float = 0.0
@@ -69,7 +78,8 @@ class Constraints:
             kept[held] = True
         if len(self.plane_nodes):
             gap = np.einsum("ij,ij->i", x[self.plane_nodes] - self.plane_points, self.plane_normals)
-            hit = (gap < slack) | (kept[self.plane_nodes] & (gap < band))
+            held_here = kept[self.plane_nodes] & self.plane_sticky
+            hit = (gap < slack) | (held_here & (gap < band))
             nodes.append(self.plane_nodes[hit])
             points.append(x[self.plane_nodes[hit]] - gap[hit, None] * self.plane_normals[hit])
             normals.append(self.plane_normals[hit])
@@ -81,7 +91,7 @@ class Constraints:
             hit = (distance < radius + slack) | (kept[members] & (distance < radius + band))
             normal = offset[hit] / np.maximum(distance[hit], 1e-12)[:, None]
             nodes.append(members[hit])
-            points.append(centre + normal * radius)
+            points.append(centre + normal * radius[hit, None])
             normals.append(normal)
         if not nodes:
             return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
@@ -175,14 +185,18 @@ class Elements:
     tet_slots: np.ndarray  # (T, 16)
     n_blocks: int
     contact: LipContact | None = None
-    contact_pairs: np.ndarray | None = None  # the contact's pairs that touch the set
+    contact_pairs: np.ndarray | None = None  # indices of the contact's pairs that touch the set
     contact_slots: np.ndarray | None = None
+    hinge_nodes: np.ndarray | None = None  # the epidermis' hinges that touch the set
+    hinge_rest: np.ndarray | None = None
+    hinge_weight: np.ndarray | None = None
+    hinge_slots: np.ndarray | None = None  # (H, 16)
 
     def terms(
         self, x: np.ndarray, layer: LayerParams, blocks: bool
     ) -> tuple[np.ndarray, float, Stiffness | None]:
-        """Internal forces (N, 3) and elastic energy of the springs, tetrahedra and lip contact,
-        and their `Stiffness` in the set's matrix pattern if asked, else None."""
+        """Internal forces (N, 3) and elastic energy of the springs, tetrahedra, hinges and lip
+        contact, and their `Stiffness` in the set's matrix pattern if asked, else None."""
         forces = np.zeros((len(x), 3))
         rows = self.n_blocks if blocks else 0
         exact, definite = np.zeros((rows, 9)), np.zeros((rows, 9))
@@ -208,9 +222,20 @@ class Elements:
             exact,
             definite,
         )
+        if self.hinge_nodes is not None and len(self.hinge_nodes):
+            energy += hinge_terms(
+                x,
+                self.hinge_nodes,
+                self.hinge_rest,
+                self.hinge_weight,
+                self.hinge_slots,
+                forces,
+                exact,
+                definite,
+            )
         if self.contact is not None and len(self.contact_pairs):
             push, contact_energy, contact_blocks = self.contact.terms(x, self.contact_pairs, blocks)
-            forces += pair_forces(self.contact_pairs, push, len(x))
+            forces += pair_forces(self.contact.pairs[self.contact_pairs], push, len(x))
             energy += contact_energy
             if blocks:
                 add_pair_blocks(
@@ -230,6 +255,7 @@ class DynamicSystem:
         tets: np.ndarray,
         diagonal: np.ndarray,
         contact: LipContact | None = None,
+        hinges: Hinges | None = None,
     ) -> None:
         from scipy.sparse import coo_matrix
 
@@ -246,12 +272,18 @@ class DynamicSystem:
         self.springs = np.flatnonzero((la >= 0) | (lb >= 0))
         la, lb = la[self.springs], lb[self.springs]
         both = (la >= 0) & (lb >= 0)
+        # Tetrahedra and the epidermis' hinges are elements of four nodes each, with a block for
+        # each pair of them.
+        self.hinge_data = hinges
+        hinge_nodes = np.zeros((0, 4), np.int64) if hinges is None else hinges.nodes
         local_tets = self.local[tets]
         self.tets = np.flatnonzero((local_tets >= 0).any(axis=1))
-        local_tets = local_tets[self.tets]
+        local_hinges = self.local[hinge_nodes]
+        self.hinges = np.flatnonzero((local_hinges >= 0).any(axis=1))
+        local_quads = np.concatenate([local_tets[self.tets], local_hinges[self.hinges]])
         ti, tj = np.meshgrid(np.arange(4), np.arange(4), indexing="ij")
-        tet_rows = local_tets[:, ti.ravel()]
-        tet_cols = local_tets[:, tj.ravel()]
+        tet_rows = local_quads[:, ti.ravel()]
+        tet_cols = local_quads[:, tj.ravel()]
         tet_used = (tet_rows >= 0) & (tet_cols >= 0)
         rows = np.concatenate([np.arange(n), la[both], lb[both], tet_rows[tet_used]])
         cols = np.concatenate([np.arange(n), lb[both], la[both], tet_cols[tet_used]])
@@ -269,7 +301,9 @@ class DynamicSystem:
         self.spring_slots = np.column_stack(
             [slot(la, la), slot(lb, lb), slot(la, lb), slot(lb, la)]
         )
-        self.tet_slots = slot(tet_rows, tet_cols)
+        quad_slots = slot(tet_rows, tet_cols)
+        self.tet_slots = quad_slots[: len(self.tets)]
+        self.hinge_slots = quad_slots[len(self.tets) :]
         self.diagonal_slots = slot(np.arange(n), np.arange(n))
         self.diagonal = diagonal[self.dynamic]  # the mass term, per node
         self.n_blocks = len(keys)
@@ -281,14 +315,15 @@ class DynamicSystem:
         self._elements: Elements | None = None
 
     def elements(self, springs, tets) -> Elements:
-        """The lattice's springs and tetrahedra that touch this dynamic set (kept after first use)."""
+        """The lattice's springs, tetrahedra and hinges that touch this dynamic set (kept after
+        first use)."""
         if self._elements is None:
             t = self.tets
             lattice = self.springs < self.n_springs
             s = self.springs[lattice]
             contact_pairs = None
             if self.contact is not None:
-                contact_pairs = self.contact.pairs[self.springs[~lattice] - self.n_springs]
+                contact_pairs = self.springs[~lattice] - self.n_springs
             self._elements = Elements(
                 springs.pairs[s],
                 springs.rest[s],
@@ -302,8 +337,15 @@ class DynamicSystem:
                 self.contact,
                 contact_pairs,
                 self.spring_slots[~lattice],
+                *self._hinge_elements(),
             )
         return self._elements
+
+    def _hinge_elements(self) -> tuple:
+        h = self.hinge_data
+        if h is None:
+            return None, None, None, None
+        return h.nodes[self.hinges], h.rest[self.hinges], h.weight[self.hinges], self.hinge_slots
 
     def matrix(
         self,
@@ -364,13 +406,12 @@ def filtered_pcg(
     the residual and the search directions).
     """
 
+    held = None if constrained is None or not len(constrained) else Held(constrained, normals)
+
     def filt(v: np.ndarray) -> np.ndarray:
-        if constrained is None or not len(constrained):
+        if held is None:
             return v
-        v = v.reshape(-1, 3).copy()
-        along = np.einsum("ij,ij->i", v[constrained], normals)
-        v[constrained] -= along[:, None] * normals
-        return v.reshape(-1)
+        return held.project(v.reshape(-1, 3)).reshape(-1)
 
     x = np.zeros_like(rhs)
     r = filt(rhs.copy())
@@ -401,6 +442,36 @@ def filtered_pcg(
         p = z + (rz_next / rz) * p
         rz = rz_next
     return x, done
+
+
+class Held:
+    """Contacts as a filter: each held node may not move along its surfaces' normals. A node may
+    be held by two surfaces at once (the bone under it and a tooth in front of it): its normals
+    are made orthonormal, so that taking them out one after the other takes out their span."""
+
+    def __init__(self, nodes: np.ndarray, normals: np.ndarray) -> None:
+        order = np.argsort(nodes, kind="stable")
+        nodes, normals = nodes[order], normals[order].copy()
+        rank = np.zeros(len(nodes), np.int64)
+        if len(nodes) > 1:
+            repeat = np.flatnonzero(nodes[1:] == nodes[:-1]) + 1
+            for i in repeat:  # a node's second (or later) surface, after its first
+                rank[i] = rank[i - 1] + 1
+                for j in range(i - rank[i], i):
+                    normals[i] -= (normals[i] @ normals[j]) * normals[j]
+                length = float(np.linalg.norm(normals[i]))
+                normals[i] = normals[i] / length if length > 1e-6 else 0.0
+        self.groups = [
+            (nodes[rank == r], normals[rank == r]) for r in range(rank.max(initial=-1) + 1)
+        ]
+
+    def project(self, v: np.ndarray) -> np.ndarray:
+        """``v`` (n, 3) without its components along the held normals (a copy)."""
+        v = v.copy()
+        for nodes, normals in self.groups:
+            along = np.einsum("ij,ij->i", v[nodes], normals)
+            v[nodes] -= along[:, None] * normals
+        return v
 
 
 class _State(NamedTuple):
@@ -467,7 +538,8 @@ def equilibrium(
         nodes, points, normals = constraints.contacts(x, slack, dyn[held], reach)
         local = system.local[nodes]
         mine = local >= 0
-        x[nodes[mine]] = points[mine]
+        # onto the surfaces (a node on two of them takes both moves)
+        np.add.at(x, nodes[mine], points[mine] - x[nodes[mine]])
         local, normals = local[mine], normals[mine]
         forces, energy, stiffness = elements.terms(x, layer, blocks)
         residual = forces[dyn] + load.forces(x)[dyn]
@@ -477,7 +549,8 @@ def equilibrium(
         # A contact holds only while the force presses the node into the surface.
         pressing = np.einsum("ij,ij->i", residual[local], normals) < 0
         local, normals = local[pressing], normals[pressing]
-        residual[local] -= np.einsum("ij,ij->i", residual[local], normals)[:, None] * normals
+        if len(local):
+            residual = Held(local, normals).project(residual)
         return _State(x, residual, local, normals, energy, stiffness)
 
     now = state(x, True, np.zeros(0, np.int64))

@@ -30,22 +30,27 @@ from afm.builder.mapping import (
     CANNOT,
     EXPRESSIONS,
     FAP_ACTIONS,
+    GUIDE_LIMIT,
     JAW_LIMITS,
     MAX_CONTRACTION,
     MAX_SPHINCTER,
     VISEMES,
     Actuators,
     Configuration,
+    key_ladder,
 )
 from afm.builder.params import BuilderParams
 from afm.builder.skull import JawPose
 from afm.builder.solver import SolveStats
 from afm.builder.workers import default_jobs, in_order
+from afm.intersect import crossing_pairs
 from afm.model import (
     AnimatableFaceModel,
     Displacement,
+    JawAmounts,
     MorphKey,
     MorphTarget,
+    Part,
     RigidChannel,
 )
 
@@ -63,6 +68,7 @@ FIT_PROGRESS = 0.02  # a round that lowers the best cost by less than this fract
 FIT_STALE = 3  # rounds without progress that end the fit
 FIT_TRUST = 1.0  # the step damping after a first failed round (x4 after each further one)
 MIN_SHARE = 1.0 / 3.0  # of the requested reference value
+MIN_GAIN = 0.15  # a key up the range must move the point this much further than the last
 JAW_PROBE = {"open": 0.02, "thrust": 0.01, "shift": 0.01}  # radians, fractions of MW0
 
 
@@ -90,8 +96,9 @@ class KeyReport:
     converged: bool = True
     guide_share: float = 0.0  # share of the move along the direction that guide forces asked for
     inverted_triangles: int = 0  # skin triangles turned inside out at the reference value
-    inside_skull: int = 0  # lattice nodes inside the skull (past their bone)
+    inside_skull: int = 0  # lattice nodes inside the skull (past their bone) or the teeth
     inside_eyes: int = 0  # lattice nodes inside an eyeball
+    teeth_through_skin: int = 0  # teeth and tongue triangles crossing the skin (new since rest)
 
 
 @dataclass
@@ -133,12 +140,24 @@ class BuildReport:
 class Synthesizer:
     """Fits and solves targets on one anatomy; keeps the linearised responses it has computed."""
 
-    def __init__(self, anatomy: Anatomy, broken_triangles: np.ndarray | None = None) -> None:
+    def __init__(
+        self,
+        anatomy: Anatomy,
+        broken_triangles: np.ndarray | None = None,
+        mouth: list[Part] | None = None,
+    ) -> None:
         self.anatomy = anatomy
         # Triangles folded or degenerate at rest: the inversion check passes over them.
         self.broken_triangles = (
             np.zeros(0, np.int64) if broken_triangles is None else broken_triangles
         )
+        # The teeth and tongue, and where they cross the skin at rest (a mesh may have them
+        # touch): a target may not make them cross it anywhere else.
+        self.riders = [p for p in mouth or [] if p.role in ("teeth_lower", "tongue")]
+        self.mouth = list(mouth or [])
+        self._rest_crossings = {
+            p.name: self._crossings(p, p.vertices, anatomy.skin.vertices) for p in self.mouth
+        }
         self._responses: dict[str, np.ndarray] = {}
         self.equilibria = 0  # solves so far, and their Newton steps
         self.newton_steps = 0
@@ -153,6 +172,33 @@ class Synthesizer:
             thrust=jaw.get("thrust", 0.0) * mw,
             shift=jaw.get("shift", 0.0) * mw,
         )
+
+    def jaw_amounts(self, jaw: dict[str, float]) -> JawAmounts:
+        """What a target records of its jaw for the player (`afm.JawJoint`)."""
+        if self.anatomy.jaw is None:
+            return (0.0, 0.0, 0.0)
+        return self.anatomy.jaw.amounts(self.pose(jaw))
+
+    def _crossings(self, part: Part, points: np.ndarray, skin: np.ndarray) -> set[tuple[int, int]]:
+        """(part triangle, skin triangle) pairs that cross, for ``part`` at ``points``."""
+        triangles = self.anatomy.skin.triangles
+        pairs = crossing_pairs(points, part.triangles, skin, triangles)
+        return {(int(a), int(b)) for a, b in pairs}
+
+    def teeth_through_skin(self, skin: np.ndarray, jaw: dict[str, float]) -> int:
+        """Teeth and tongue triangles that cross the skin ``skin`` (V, 3) with the jaw at
+        ``jaw``, and did not at rest."""
+        a = self.anatomy
+        rotation, translation = (
+            a.jaw.transform(self.pose(jaw)) if a.jaw is not None else (np.eye(3), np.zeros(3))
+        )
+        count = 0
+        for part in self.mouth:
+            points = part.vertices.astype(np.float64)
+            if part in self.riders:
+                points = points @ rotation.T + translation
+            count += len(self._crossings(part, points, skin) - self._rest_crossings[part.name])
+        return count
 
     def response(self, actuator: str) -> np.ndarray:
         """Skin displacement (V, 3) per unit of an actuator, linearised (cached): the equilibrium
@@ -197,11 +243,15 @@ class Synthesizer:
 
     # -- fitting a key ---------------------------------------------------------------------------
 
-    def fit(self, vertex: int, target: np.ndarray, actuators: Actuators) -> Fit:
+    def fit(
+        self, vertex: int, target: np.ndarray, actuators: Actuators, start: Fit | None = None
+    ) -> Fit:
         """Amounts of ``actuators`` that move ``vertex`` by ``target``, and the displacement.
 
         Guide forces along x, y and z at the vertex join the anatomical actuators, weighted so
         that the least-squares fit uses them only for what the muscles and the jaw cannot do.
+        ``start`` is the fit of a smaller key of the same direction: the fit starts from its
+        equilibrium and its corrected linear model (a key up the range is near the last one).
         """
         from scipy.optimize import lsq_linear
 
@@ -214,7 +264,7 @@ class Synthesizer:
             if n.startswith("jaw:"):
                 lo, hi = JAW_LIMITS[n[4:]]
             elif n.startswith("guide:"):
-                lo, hi = -np.inf, np.inf
+                lo, hi = -GUIDE_LIMIT, GUIDE_LIMIT
             elif n.startswith("orbicularis"):
                 lo, hi = 0.0, MAX_SPHINCTER
             else:
@@ -253,6 +303,11 @@ class Synthesizer:
         length = float(np.linalg.norm(target))
         model = jacobian.copy()
         base = _Round(np.zeros(len(names)), np.zeros(3), length**2)
+        if start is not None and start.names == names:
+            model = start.model.copy()
+            miss = float(np.linalg.norm(target - start.move))
+            cost = miss**2 + float(np.sum((damping @ start.amounts) ** 2))
+            base = _Round(start.amounts, start.move, cost, start.field, start.nodes, start.stats)
         best, trust, stale = None, 0.0, 0
         amounts = aim(model, base, trust)
         for _ in range(FIT_ROUNDS):
@@ -288,7 +343,9 @@ class Synthesizer:
         along = target @ (model * amounts) / length**2
         guided, anatomical = float(along[-3:].sum()), float(along[:-3].sum())
         share = guided / (guided + anatomical) if guided + anatomical > 0 else 1.0
-        return Fit(muscles, jaw, field_, share)
+        return Fit(
+            muscles, jaw, field_, share, names, amounts, best.move, model, best.nodes, best.stats
+        )
 
 
 def _close_enough(move: np.ndarray, target: np.ndarray) -> bool:
@@ -313,10 +370,20 @@ class _Round(NamedTuple):
 
 @dataclass
 class Fit:
+    """A fitted key: its amounts by name, its skin displacement, and what a fit of the next key
+    up the range starts from (the amounts in the fit's order, the point's move, the corrected
+    linear model, the equilibrium's nodes)."""
+
     muscles: dict[str, float]
     jaw: dict[str, float]
     field: np.ndarray
     guide_share: float
+    names: list[str] = field(default_factory=list)
+    amounts: np.ndarray | None = None
+    move: np.ndarray | None = None
+    model: np.ndarray | None = None
+    nodes: np.ndarray | None = None
+    stats: SolveStats | None = None
 
 
 def _split(names: list[str], amounts: np.ndarray) -> tuple[dict, dict]:
@@ -348,7 +415,7 @@ def synthesize(
     report.notes += list(inputs.notes)
     for muscle, points in anatomy.skipped_muscles.items():
         report.notes.append(f"left out {muscle}: needs {', '.join(points)}")
-    synth = Synthesizer(anatomy, inputs.broken_triangles)
+    synth = Synthesizer(anatomy, inputs.broken_triangles, inputs.mouth())
     skin = inputs.skin
     fdps = inputs.fdps
     mw = anatomy.fapu.MW0
@@ -368,17 +435,14 @@ def synthesize(
     synth.prepare()
 
     fap_targets: dict[int, list[MorphKey]] = {}
-    jaw_keys: dict[int, KeyReport] = {}
     for task, built in zip(tasks, in_order(_fap_keys, synth, tasks, jobs), strict=True):
         number = task.number
         keys = []
         for key_report, key in built:
-            say(f"FAP {number} {key_report.name} {'+' if key_report.sign > 0 else '-'}")
             report.keys.append(key_report)
             if key is not None:
                 keys.append(key)
-                if number in (3, 14, 15) and key_report.sign > 0:
-                    jaw_keys[number] = key_report
+        say(f"FAP {number} {fapstream.FAPS[number].name}")
         if keys:
             fap_targets[number] = keys
         else:
@@ -398,7 +462,7 @@ def synthesize(
             targets[task.what][task.number] = target
             report.high_level.append(entry)
     visemes, expressions = targets["viseme"], targets["expression"]
-    rigid, head_pivot = _rigid_channels(synth, inputs, jaw_keys, report)
+    rigid, jaw, head_pivot = _rigid_parts(synth, inputs, report)
     report.tafm = time.perf_counter() - start - report.tb
 
     model = AnimatableFaceModel(
@@ -409,6 +473,7 @@ def synthesize(
         visemes=visemes,
         expressions=expressions,
         rigid=rigid,
+        jaw=jaw,
         head_pivot=head_pivot,
         unsupported={
             n: r
@@ -435,11 +500,13 @@ def _version() -> str:
 
 def _checks(synth: Synthesizer, nodes: np.ndarray, jaw: dict) -> dict:
     """What must not happen in a target (the lattice ``nodes`` at equilibrium, with the jaw
-    amounts ``jaw``): triangles turned over, tissue inside bone or an eye."""
+    amounts ``jaw``): triangles turned over, tissue inside bone, teeth or an eye, teeth or tongue
+    through the skin."""
     a = synth.anatomy
     skin = a.skin
+    moved = a.skin_positions(nodes)
     before = _triangle_normals(skin.vertices, skin.triangles)
-    after = _triangle_normals(a.skin_positions(nodes), skin.triangles)
+    after = _triangle_normals(moved, skin.triangles)
     # A sliver of next to no area has no orientation to lose (meshes made by others have some).
     area = np.linalg.norm(before, axis=1)
     real = area > 1e-2 * np.median(area)
@@ -449,6 +516,7 @@ def _checks(synth: Synthesizer, nodes: np.ndarray, jaw: dict) -> dict:
         "inverted_triangles": int((((before * after).sum(axis=1) < 0) & real).sum()),
         "inside_skull": int(len(a.inside_skull(nodes, tolerance, synth.pose(jaw)))),
         "inside_eyes": int(len(a.inside_eyes(nodes, tolerance))),
+        "teeth_through_skin": synth.teeth_through_skin(moved, jaw),
     }
 
 
@@ -468,38 +536,74 @@ class _FapTask(NamedTuple):
 
 
 def _fap_keys(synth: Synthesizer, task: _FapTask) -> list[tuple[KeyReport, MorphKey | None]]:
-    """The keys of one FAP, one per direction that has actuators."""
-    return [
-        _build_key(synth, task.number, sign, task.reference, actuators, task.vertex, task.threshold)
-        for sign, actuators in task.directions
-        if actuators is not None
-    ]
+    """The keys of one FAP: for each direction that has actuators, its keys up the range."""
+    out = []
+    for sign, actuators in task.directions:
+        if actuators is not None:
+            out += _direction_keys(synth, task, sign, actuators)
+    return out
+
+
+def _direction_keys(
+    synth: Synthesizer, task: _FapTask, sign: int, actuators: Actuators
+) -> list[tuple[KeyReport, MorphKey | None]]:
+    """The keys of one direction of a FAP: at the reference value asked, then up the FAP's range
+    (`mapping.key_ladder`), each fitted from the last one's equilibrium. The climb stops where
+    the anatomy saturates (a key that would move the feature point less than `MIN_GAIN` further
+    than the last: the muscles at their limits, the tissue stiffened) or where a stronger key
+    fails its checks; that last attempt is reported, not kept. Beyond the strongest key the
+    player holds its shape."""
+    out = []
+    ladder = key_ladder(task.number, sign, task.reference)
+    report, key, fit = _build_key(
+        synth, task.number, sign, ladder[0], actuators, task.vertex, task.threshold
+    )
+    out.append((report, key))
+    for requested in ladder[1:]:
+        if key is None:
+            break
+        last = key
+        report, key, fit = _attempt_key(
+            synth, task.number, sign, requested, actuators, task.vertex, task.threshold, fit
+        )
+        if key is not None and abs(key.reference) < (1 + MIN_GAIN) * abs(last.reference):
+            report.supported, key = False, None
+            report.reason = (
+                f"saturated: {report.reference:g} units, hardly more than the key at "
+                f"{last.reference:g}"
+            )
+        out.append((report, key))
+    return out
 
 
 def _build_key(synth: Synthesizer, number, sign, requested, actuators, vertex, threshold):
-    """One key of a FAP; when the equilibrium folds the skin, enters bone or an eye, or does not
-    converge, the key is tried once more at half the reference value."""
-    report, key = _attempt_key(synth, number, sign, requested, actuators, vertex, threshold)
+    """The first key of a direction; when the equilibrium folds the skin, enters bone or an eye,
+    or does not converge, it is tried once more at half the reference value."""
+    report, key, fit = _attempt_key(synth, number, sign, requested, actuators, vertex, threshold)
     if key is None and report.reason.startswith(RETRY):
         first = report
-        report, key = _attempt_key(synth, number, sign, requested / 2, actuators, vertex, threshold)
+        report, key, fit = _attempt_key(
+            synth, number, sign, requested / 2, actuators, vertex, threshold
+        )
         report.equilibria += first.equilibria
         report.newton_steps += first.newton_steps
         report.seconds += first.seconds
-    return report, key
+    return report, key, fit
 
 
 RETRY = "the equilibrium"
 
 
-def _attempt_key(synth: Synthesizer, number, sign, requested, actuators, vertex, threshold):
+def _attempt_key(
+    synth: Synthesizer, number, sign, requested, actuators, vertex, threshold, start=None
+):
     fap = fapstream.FAPS[number]
     unit = synth.anatomy.fapu.unit(number)
     direction = sign * np.asarray(fap.direction)
     target = requested * unit * direction
     started = time.perf_counter()
     work = synth.equilibria, synth.newton_steps
-    fit = synth.fit(vertex, target, actuators)
+    fit = synth.fit(vertex, target, actuators, start)
     muscles, jaw, field_ = fit.muscles, fit.jaw, fit.field
     stats = synth.anatomy.last_stats
     achieved = field_[vertex]
@@ -530,36 +634,43 @@ def _attempt_key(synth: Synthesizer, number, sign, requested, actuators, vertex,
     )
     if not report.converged:
         report.reason = f"{RETRY} was not reached within the solver's steps"
-        return report, None
-    if report.inverted_triangles or report.inside_skull or report.inside_eyes:
+        return report, None, fit
+    if (
+        report.inverted_triangles
+        or report.inside_skull
+        or report.inside_eyes
+        or report.teeth_through_skin
+    ):
         report.reason = (
             f"{RETRY} folds {report.inverted_triangles} triangles, puts {report.inside_skull} "
-            f"nodes in bone and {report.inside_eyes} in an eye"
+            f"nodes in bone or teeth and {report.inside_eyes} in an eye, and "
+            f"{report.teeth_through_skin} teeth triangles through the skin"
         )
-        return report, None
+        return report, None, fit
     if not any(report.muscles.values()) and not any(report.jaw.values()):
         report.reason = (
             f"no muscle and no jaw motion moves feature point {fap.feature_point} this way "
             "(guide forces alone would)"
         )
-        return report, None
+        return report, None, fit
     if angle > MAX_ANGLE:
         report.reason = (
             f"the anatomy moves feature point {fap.feature_point} {angle:.0f} degrees "
             "off the FAP's direction"
         )
-        return report, None
+        return report, None, fit
     if reference < MIN_SHARE * requested:
         report.reason = (
             f"the anatomy moves {fap.feature_point} by {reference} of the {requested:g} units asked"
         )
-        return report, None
+        return report, None, fit
     report.supported = True
     key = MorphKey(
         {synth.anatomy.skin.name: Displacement.from_dense(field_, threshold)},
+        jaw=synth.jaw_amounts(jaw),
         reference=sign * reference,
     )
-    return report, key
+    return report, key, fit
 
 
 class _HighLevelTask(NamedTuple):
@@ -626,7 +737,9 @@ def _high_level_target(synth: Synthesizer, task: _HighLevelTask) -> tuple[MorphT
     chosen = best or last
     jaw = jaw_at(chosen.strength)
     field_ = a.skin_positions(chosen.nodes) - a.skin.vertices
-    target = MorphTarget({a.skin.name: Displacement.from_dense(field_, threshold)})
+    target = MorphTarget(
+        {a.skin.name: Displacement.from_dense(field_, threshold)}, jaw=synth.jaw_amounts(jaw)
+    )
     entry = {
         "kind": what,
         "number": number,
@@ -644,8 +757,9 @@ def _high_level_target(synth: Synthesizer, task: _HighLevelTask) -> tuple[MorphT
     return target, entry
 
 
-def _rigid_channels(synth: Synthesizer, inputs: BuildInputs, jaw_keys: dict, report: BuildReport):
-    """Eyeballs turn about their centres; lower teeth and tongue ride on the jaw; the head turns."""
+def _rigid_parts(synth: Synthesizer, inputs: BuildInputs, report: BuildReport):
+    """Eyeballs turn about their centres, the lower teeth and tongue ride on the jaw (every
+    target's jaw moves them, `afm.JawJoint`), the head turns."""
     from afm.builder.geometry import fit_sphere
 
     anatomy = synth.anatomy
@@ -664,44 +778,17 @@ def _rigid_channels(synth: Synthesizer, inputs: BuildInputs, jaw_keys: dict, rep
                 ),
                 RigidChannel(27 + side, part.name, "translate", (0, 0, 1), fapu.ES0 / 1024.0),
             ]
-    jaw = anatomy.jaw
-    riders = [p for p in inputs.parts.values() if p.role in ("teeth_lower", "tongue")]
-    if jaw is not None and riders:
-        for number, key in jaw_keys.items():
-            reference = abs(key.reference)
-            if not reference:
-                continue
-            pose = synth.pose(key.jaw)
-            rotation, translation = jaw.transform(pose)
-            for part in riders:
-                if pose.open:
-                    channels.append(
-                        RigidChannel(
-                            number,
-                            part.name,
-                            "rotate",
-                            tuple(jaw.axis),
-                            pose.open / reference,
-                            tuple(jaw.pivot),
-                        )
-                    )
-                # what is left of the jaw's move once it has turned: the glide, thrust and shift
-                turned = rotation @ jaw.pivot
-                shift = translation - (jaw.pivot - turned)
-                size = float(np.linalg.norm(shift))
-                if size > 1e-9 * fapu.MW0:
-                    channels.append(
-                        RigidChannel(
-                            number, part.name, "translate", tuple(shift / size), size / reference
-                        )
-                    )
     for channel in channels:
         report.rigid.append(asdict(channel))
+    jaw = None
+    if anatomy.jaw is not None and synth.riders:
+        jaw = anatomy.jaw.joint(tuple(p.name for p in synth.riders))
+        report.rigid.append({"jaw": asdict(jaw)})
     head_pivot = _head_pivot(inputs, anatomy)
     if head_pivot is None:
         for number in (48, 49, 50):
             report.unsupported[number] = "no pivot for head rotation (needs 7.1 or the ear points)"
-    return channels, head_pivot
+    return channels, jaw, head_pivot
 
 
 def _head_pivot(inputs: BuildInputs, anatomy: Anatomy) -> np.ndarray | None:

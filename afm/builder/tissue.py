@@ -220,6 +220,69 @@ def tetrahedra(layers: NodeLayers, tied_to_bone: np.ndarray, params: LayerParams
     return Tetrahedra(nodes[keep], rest[keep], modulus[keep])
 
 
+@dataclass
+class Hinges:
+    """Bending of the epidermis: each inner edge of the skin with its two triangles, ``nodes``
+    (H, 4) = the edge's ends and the two opposite corners, with the dihedral angle at rest and a
+    weight each (`assembly.hinge_terms`).
+
+    The paper's lattice has springs only, and springs resist stretching, not bending: under a
+    contraction that compresses the skin (a sphincter pursing the lips, a smile bunching the
+    cheek) a spring lattice buckles at the scale of its own triangles, one row of edges up, the
+    next down, which shows as a zigzag along the lips and blotches on the cheeks. Real skin is
+    a thin plate whose bending rigidity sets how finely it wrinkles; the hinges give the
+    epidermis that rigidity, so that it folds over several triangles instead of across one edge.
+    """
+
+    nodes: np.ndarray
+    rest: np.ndarray
+    weight: np.ndarray
+
+
+def hinges(layers: NodeLayers, params: LayerParams) -> Hinges:
+    """The hinges of the epidermis (layer 0). Each weighs D 3 |e|^2 / (A1 + A2), the discrete
+    shell's bending energy (Grinspun et al. 2003), with D the plate's rigidity: the epidermis
+    modulus times the tissue thickness (as the springs' E t) times ``bending_stiffness`` of its
+    square."""
+    triangles = layers.triangles
+    directed = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    opposite = np.concatenate([triangles[:, 2], triangles[:, 0], triangles[:, 1]])
+    owner = np.tile(np.arange(len(triangles)), 3)
+    key = np.sort(directed, axis=1)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    key, directed, opposite, owner = key[order], directed[order], opposite[order], owner[order]
+    same = np.all(key[1:] == key[:-1], axis=1)
+    starts = np.flatnonzero(np.concatenate([[True], ~same]))
+    counts = np.diff(np.concatenate([starts, [len(key)]]))
+    first = starts[counts == 2]  # edges with exactly two triangles (not the boundary, no fans)
+    nodes = np.column_stack(
+        [directed[first, 0], directed[first, 1], opposite[first], opposite[first + 1]]
+    )
+    x = layers.surface
+    areas = 0.5 * np.linalg.norm(
+        np.cross(x[triangles[:, 1]] - x[triangles[:, 0]], x[triangles[:, 2]] - x[triangles[:, 0]]),
+        axis=1,
+    )
+    pair_area = areas[owner[first]] + areas[owner[first + 1]]
+    edge2 = ((x[nodes[:, 1]] - x[nodes[:, 0]]) ** 2).sum(axis=1)
+    scale = float(np.median(layers.depth))
+    rigidity = params.bending_stiffness * params.epidermis_stiffness * scale**3
+    weight = rigidity * 3.0 * edge2 / np.maximum(pair_area, 1e-300)
+    keep = (pair_area > 1e-12 * scale**2) & (nodes[:, 2] != nodes[:, 3])
+    nodes, weight = nodes[keep], weight[keep]
+    return Hinges(nodes, dihedral_angles(x, nodes), weight)
+
+
+def dihedral_angles(x: np.ndarray, nodes: np.ndarray) -> np.ndarray:
+    """(H,) the signed dihedral angle of each hinge (a, b, c, d), as `assembly.hinge_terms` has it."""
+    a, b, c, d = (x[nodes[:, k]] for k in range(4))
+    e = b - a
+    n1 = np.cross(e, c - a)
+    n2 = -np.cross(e, d - b)
+    unit = e / np.maximum(np.linalg.norm(e, axis=1, keepdims=True), 1e-300)
+    return np.arctan2(np.einsum("ij,ij->i", np.cross(n1, n2), unit), np.einsum("ij,ij->i", n1, n2))
+
+
 def _split_orders(surface: np.ndarray, triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Each triangle's corners in the order that splits its prism, and a weight per split.
 
