@@ -25,6 +25,10 @@ LAZY_COMMANDS = {
         "Build an Animatable Face Model from a mesh and its FDPs.",
     ),
     "snapshot": ("player.snapshot:command", "Render a still of one pose of a face model to PNG."),
+    "check": (
+        "player.check_command:command",
+        "Check that every frame a model plays of FAP streams is a plausible face.",
+    ),
     "head": ("afm.head.cli:command", "Generate the procedural human head (OBJ + FDP)."),
     "anatomy": (
         "player.anatomy_picture:command",

@@ -2,21 +2,24 @@
 
 `Rig(model)` turns a model into arrays once, so that a frame is one matrix-vector product
 and a batch of frames one matrix-matrix product; the little work around the product (weights,
-rigid parts, head rotation) is compiled (`player.kernels`). A frame is composed as the DESIGN says:
+regions, jaw, contact, rigid parts, head rotation) is compiled (`player.kernels`). A frame is
+composed as the DESIGN says:
 
-    positions = neutral + sum_k w_k * D_k               (low-level keys, visemes, expressions)
+    positions = neutral + sum_k w_k D_k                 (low-level keys)
+                + fade(region) * sum_t w_t D_t          (visemes and expressions, `regions`)
+    the jaw: the parts on it turn and slide by sum_k w_k jaw_k over every target
+    contact: lips that cross are parted, skin is pushed out of teeth and eyes (`contact`)
     each rigid part: its channels, in the model's order (rotate about a pivot / translate)
     every part: head rotation about the head pivot, p' = pivot + Ry(yaw) Rx(pitch) Rz(roll) (p - pivot)
 
-High- and low-level FAPs add up (the standard leaves their mixing open; adding lets a viseme
-stream carry blinks and head motion on top, and a low-level FAP that refines a viseme simply adds
-its displacement).
-
 Weights of low-level keys: each FAP's keys and 0 form a sorted list of nodes; the displacement is
-the piecewise-linear curve through (0, 0) and (reference_i, D_i), continued linearly past the
-outermost keys. With one key this is the paper's rule, weight = value / reference, for values of
-either sign. Viseme weights: blend/63 for select1 and 1 - blend/63 for select2; expression
-weights: intensity/63 for each of the two selects (select 0 is the neutral face and adds nothing).
+the piecewise-linear curve through (0, 0) and (reference_i, D_i), held at the outermost key past
+it: the player never goes beyond what was simulated. A direction with no key of its own does not
+move (a model that cannot perform a FAP that way is not made to). With one key this is the
+paper's rule, weight = value / reference, up to the reference. Viseme weights: blend/63 for
+select1 and 1 - blend/63 for select2; expression weights: intensity/63 for each of the two
+selects (select 0 is the neutral face and adds nothing). Where a frame carries low-level FAPs
+too, they have priority in the region of the face they move (`player.regions`).
 """
 
 from __future__ import annotations
@@ -30,13 +33,16 @@ import fapstream
 from afm.model import AnimatableFaceModel
 from afm.transforms import head_rotation, rotation_matrices
 from player import kernels
+from player.contact import contact_tables
+from player.decouple import coupling
 from player.kernels import NUM_EXPRESSIONS, NUM_VISEMES
+from player.regions import region_tables
 
 __all__ = ["KeyCurves", "Rig", "head_rotation", "key_curves", "rotation_matrices"]
 
 
 # Each key's curve has breakpoints from -2**32 to 2**32 (FAP values are 32-bit integers), so that
-# continuing its outer segments is plain interpolation between its own breakpoints.
+# holding past the outermost key is plain interpolation between its own breakpoints.
 _REACH = 2.0**32
 
 
@@ -45,10 +51,9 @@ class KeyCurves:
     """The weight curves of all low-level keys, as one piecewise-linear table.
 
     A key's weight is a hat over its neighbouring nodes (the FAP's other keys and 0): 0 at the
-    neighbours, 1 at its own reference. Past the outermost node the curve continues its last
-    segment, so there the keys at both ends of that segment keep their slopes (one above 1, the
-    other below 0). When the outermost node is 0, that is the paper's value / reference for the
-    sign that has no keys of its own.
+    neighbours, 1 at its own reference. Past the outermost node the curve holds: the outermost
+    key keeps weight 1, every other key 0. On the side of 0 where a FAP has no key, every weight
+    is 0.
     """
 
     column: np.ndarray  # (K,) FAP column of each key
@@ -64,10 +69,8 @@ def _hat(nodes: list[float], j: int) -> list[tuple[float, float]]:
         points.insert(0, (nodes[j - 1], 0.0))
     if j + 1 < len(nodes):
         points.append((nodes[j + 1], 0.0))
-    (x0, y0), (x1, y1) = points[0], points[1] if len(points) > 1 else points[0]
-    left = y0 + (y1 - y0) * (-_REACH - x0) / (x1 - x0) if j <= 1 else 0.0
-    (x0, y0), (x1, y1) = points[-2], points[-1]
-    right = y1 + (y1 - y0) * (_REACH - x1) / (x1 - x0) if j >= len(nodes) - 2 else 0.0
+    left = 1.0 if j == 0 else 0.0
+    right = 1.0 if j == len(nodes) - 1 else 0.0
     return [(-_REACH, left), *points, (_REACH, right)]
 
 
@@ -102,7 +105,7 @@ class Rig:
     names the low-level keys, (FAP, reference), in the order of `weights`' first columns.
     """
 
-    def __init__(self, model: AnimatableFaceModel) -> None:
+    def __init__(self, model: AnimatableFaceModel, *, contact: bool = True) -> None:
         self.model = model
         self.part_names = list(model.parts)
         offsets = np.cumsum([0] + [len(p) for p in model.parts.values()])
@@ -123,22 +126,35 @@ class Rig:
         # One dense float32 row per target (3V columns, coordinate-major): the neutral face first
         # (its weight is always 1), the low-level keys, then visemes and expressions. Dense beats
         # sparse here: a face's targets overlap, and BLAS does a batch of frames on every core.
-        # A frame has at most 4 high-level targets at work, so one frame's product stops before
-        # them (`_first_high`) and the pose kernel adds the few it needs.
+        # The visemes and expressions come after the product (`_first_high`): they fade where
+        # low-level FAPs drive their region, and one frame has at most 4 of them at work.
         self._rows = np.zeros((len(rows) + 1, 3 * n), np.float32)
         self._rows[0] = self.neutral.T.reshape(-1)
         self.basis = self._rows[1:]  # the targets alone (a view)
         self._first_high = len(targets) + 1
         self._low_rows = self._rows[: self._first_high]
+        self._high_rows = self._rows[self._first_high :]
         for r, target in enumerate(rows):
             view = self.basis[r].reshape(3, n)
             for part, displacement in target.displacements.items():
                 columns = self.part_slices[part].start + displacement.indices
                 view[:, columns] += displacement.deltas.T
+        # Each row's jaw (the neutral face's none): what the jaw-riding parts do at its weight.
+        self._jaw_rows = np.zeros((len(self._rows), 3))
+        self._jaw_rows[1:] = [t.jaw for t in rows] if rows else np.zeros((0, 3))
         self._scratch = threading.local()
         c = self.curves
-        self._weight_tables = (c.column, c.first, c.xp, c.fp, high_level_row)
-        # The tables of `kernels.pose`: parts' rows, rigid channels, head pivot.
+        self.coupling = coupling(model)
+        self._weight_tables = (
+            c.column,
+            c.first,
+            c.xp,
+            c.fp,
+            high_level_row,
+            self.coupling.arrays(),
+        )
+        # The tables of `kernels.pose`: parts' rows, rigid channels, head pivot, jaw, regions,
+        # contact.
         part_rows = np.array([[sl.start, sl.stop] for sl in self.part_slices.values()], np.int64)
         part_number = {name: i for i, name in enumerate(self.part_names)}
         channel_index = np.array(
@@ -151,7 +167,28 @@ class Rig:
         turns = self.head_pivot is not None
         pivot = np.asarray(self.head_pivot, np.float64) if turns else np.zeros(3)
         head = np.array([*pivot, float(turns), fapstream.ANGLE_UNIT])
-        self._pose_tables = (part_rows, channel_index, channel_float, head)
+        joint = model.jaw
+        jaw = np.zeros(12)
+        jaw_parts = np.zeros(len(self.part_names), np.bool_)
+        if joint is not None:
+            jaw[:] = [*joint.pivot, *joint.axis, *joint.forward, *joint.sideways]
+            jaw_parts[[part_number[p] for p in joint.parts]] = True
+        self.regions = regions = region_tables(model, self.part_slices, n)
+        self.contact = contact_tables(model, self.part_slices, enabled=contact)
+        self._pose_tables = (
+            self._jaw_rows,
+            part_rows,
+            channel_index,
+            channel_float,
+            head,
+            jaw,
+            jaw_parts,
+            regions.masks,
+            regions.fap_region,
+            regions.scale,
+            self.contact.arrays(),
+        )
+        self._no_high = np.zeros((0, 3 * n), np.float32)
 
     def weights(self, values: np.ndarray, viseme: np.ndarray, expression: np.ndarray) -> np.ndarray:
         """(N, targets) float32 weights for N frames of held FAP values (N, 68) and records (N, 4),
@@ -193,16 +230,28 @@ class Rig:
         # (np.dot with out= costs 2.5 us more than matmul here)
         np.matmul(weights_low, self._low_rows, out=flat)
         out = np.empty((self.n_vertices, 3), np.float32)
-        kernels.pose(flat, values, weights, self._rows, self._first_high, *self._pose_tables, out)
+        kernels.pose(
+            flat,
+            self._no_high,
+            values,
+            weights,
+            self._rows,
+            self._first_high,
+            *self._pose_tables,
+            out,
+        )
         return out
 
     def batch(self, values: np.ndarray, viseme: np.ndarray, expression: np.ndarray) -> np.ndarray:
         """(N, V, 3) float32 positions for N frames: one matrix product for the morphs."""
         values, viseme, expression = _frames(values, viseme, expression)
         weights = self._weights(values, viseme, expression)
-        flat = weights @ self._rows
+        flat = weights[:, : self._first_high] @ self._low_rows
+        high = weights[:, self._first_high :] @ self._high_rows
         out = np.empty((len(values), self.n_vertices, 3), np.float32)
-        kernels.pose(flat, values, weights, self._rows, len(self._rows), *self._pose_tables, out)
+        kernels.pose(
+            flat, high, values, weights, self._rows, self._first_high, *self._pose_tables, out
+        )
         return out
 
     def _frame_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -20,6 +20,8 @@ import numba
 import numpy as np
 
 from afm.transforms import axis_rotation, head_rotation_matrix
+from player.contact import correct
+from player.decouple import effective_values
 
 _compiled = numba.njit(cache=True, nogil=True)
 # The two loops over every vertex may fuse a multiply and an add (one rounding instead of two).
@@ -39,6 +41,7 @@ def frame_weights(
     xp: np.ndarray,
     fp: np.ndarray,
     high_row: np.ndarray,
+    coupling: tuple,
     out: np.ndarray,
 ) -> None:
     """Fill ``out`` (N, rows) float32 with the weight of every morph row: the neutral face's 1,
@@ -46,7 +49,8 @@ def frame_weights(
 
     values (N, 68) float64; viseme (N, 4) and expression (N, 6) int64 records (for one frame, 1-D
     arrays will do); column, first, xp, fp: `KeyCurves`; high_row (20,) int64: the row of visemes
-    1..14 then expressions 1..6, -1 where the model has none.
+    1..14 then expressions 1..6, -1 where the model has none; coupling: the arrays of
+    `decouple.Coupling` (the keys' weights come from each frame's effective values).
     """
     n = out.shape[0]
     if values.size != 68 * n or viseme.size != 4 * n or expression.size != 6 * n:
@@ -57,9 +61,12 @@ def frame_weights(
     viseme = viseme.reshape(n, 4)
     expression = expression.reshape(n, 6)
     n_keys = column.shape[0]
+    columns, positive, negative, first_keys, last_keys = coupling
+    effective = np.empty(68)
     for f in range(n):
+        effective_values(values[f], columns, positive, negative, first_keys, last_keys, effective)
         for k in range(n_keys):
-            out[f, 1 + k] = _interpolate(values[f, column[k]], xp, fp, first[k], first[k + 1])
+            out[f, 1 + k] = _interpolate(effective[column[k]], xp, fp, first[k], first[k + 1])
         out[f, 0] = 1.0
         out[f, 1 + n_keys :] = 0.0
         blend = viseme[f, 2] / 63.0
@@ -93,39 +100,78 @@ def _add(out, f, high_row, select, count, first, weight) -> None:
 @_compiled
 def pose(
     flat: np.ndarray,
+    high: np.ndarray,
     values: np.ndarray,
     weights: np.ndarray,
     rows: np.ndarray,
-    first_extra: int,
+    first_high: int,
+    jaw_rows: np.ndarray,
     part_rows: np.ndarray,
     channel_index: np.ndarray,
     channel_float: np.ndarray,
     head: np.ndarray,
+    jaw: np.ndarray,
+    jaw_parts: np.ndarray,
+    masks: np.ndarray,
+    fap_region: np.ndarray,
+    scale: np.ndarray,
+    contact: tuple,
     out: np.ndarray,
 ) -> None:
     """Write (N, V, 3) float32 ``out`` from (N, 3V) float32 coordinate-major morphed positions.
 
-    The product left out morph rows ``first_extra`` onwards of (R, 3V) ``rows`` (a batch leaves
-    out none: ``first_extra`` = R); those with a weight (N, R) other than 0 are added to ``flat``
-    first. part_rows (P, 2) int64: each part's first and end vertex. channel_index (C, 3) int64:
-    FAP column, part, 1 to rotate / 0 to translate, in the model's order. channel_float (C, 7)
-    float64: axis, pivot, amount per FAP unit. head (5,) float64: pivot, 1 if the model turns its
-    head, the radians of one angle unit. Each part's channels (in order) and then the head
-    rotation compose into one affine map, so every vertex is read and written once.
+    ``flat`` holds the neutral face and the low-level keys at their weights (N, R) ``weights``;
+    the visemes and expressions (rows ``first_high`` onwards of (R, 3V) ``rows``) come from
+    ``high`` (N, 3V), or, when ``high`` has no rows, from their rows with a weight other than
+    0, and are faded region by region where low-level FAPs drive the region (`player.regions`:
+    ``masks`` (G, V), ``fap_region`` (68,), ``scale`` (68, 2)). Then the jaw: its opening and
+    slides are the weighted sum of the targets' ``jaw_rows`` (R, 3) (the high-level ones faded
+    with the lower face), and ``jaw`` (12,) = pivot, axis, forward, sideways moves the parts
+    flagged in ``jaw_parts`` (P,). part_rows (P, 2) int64: each part's first and end vertex.
+    channel_index (C, 3) int64: FAP column, part, 1 to rotate / 0 to translate, in the model's
+    order. channel_float (C, 7) float64: axis, pivot, amount per FAP unit. Then the contact
+    correction (`player.contact`, ``contact`` its arrays) and head (5,) float64: pivot, 1 if the
+    model turns its head, the radians of one angle unit. Each part's jaw, channels (in order)
+    and the head rotation compose into one affine map, so every vertex is written once.
     """
     out = out.reshape(flat.shape[0], -1, 3)  # one frame may come as (V, 3)
     values = values.reshape(flat.shape[0], 68)
     n = out.shape[1]
+    n_parts = part_rows.shape[0]
+    scratch = np.zeros(flat.shape[1] if high.shape[0] == 0 else 0, np.float32)
+    activity = np.zeros(masks.shape[0])
+    maps = np.empty((n_parts, 3, 4))
     for f in range(flat.shape[0]):
-        _add_rows(flat[f], weights[f], rows, first_extra)
+        any_high = False
+        for r in range(first_high, rows.shape[0]):
+            if weights[f, r] != 0.0:
+                any_high = True
+        fade = 1.0
+        if any_high:
+            _region_activity(values[f], fap_region, scale, activity)
+            if high.shape[0] == 0:
+                scratch[:] = 0.0
+                _add_rows(scratch, weights[f], rows, first_high)
+                _add_faded(flat[f], scratch, masks, activity, n)
+            else:
+                _add_faded(flat[f], high[f], masks, activity, n)
+            fade = 1.0 - activity[0]
+        amounts = np.zeros(3)
+        for r in range(rows.shape[0]):
+            w = weights[f, r]
+            if w != 0.0:
+                share = w * fade if r >= first_high else w
+                for k in range(3):
+                    amounts[k] += share * jaw_rows[r, k]
         head_map = _identity()
         pitch, yaw, roll = values[f, 47], values[f, 48], values[f, 49]
         if head[3] != 0.0 and (pitch != 0.0 or yaw != 0.0 or roll != 0.0):
             unit = head[4]
             turn = head_rotation_matrix(pitch * unit, yaw * unit, roll * unit)
             head_map = _about(turn, head[:3])
-        for p in range(part_rows.shape[0]):
-            part_map = _identity()
+        jaw_map = _jaw_map(jaw, amounts)
+        for p in range(n_parts):
+            part_map = jaw_map if jaw_parts[p] else _identity()
             for c in range(channel_index.shape[0]):
                 if channel_index[c, 1] != p:
                     continue
@@ -134,9 +180,56 @@ def pose(
                     part_map = _then(
                         part_map, _channel_map(channel_index[c, 2], channel_float[c], amount)
                     )
+            maps[p] = part_map
+        correct(flat[f], n, maps, contact)
+        for p in range(n_parts):
             _transform(
-                flat[f], n, part_rows[p, 0], part_rows[p, 1], _then(part_map, head_map), out[f]
+                flat[f], n, part_rows[p, 0], part_rows[p, 1], _then(maps[p], head_map), out[f]
             )
+
+
+@_compiled
+def _region_activity(values, fap_region, scale, activity) -> None:
+    """Each region's low-level drive: its most driven FAP's value over the first key that way."""
+    activity[:] = 0.0
+    for j in range(68):
+        g = fap_region[j]
+        v = values[j]
+        if g < 0 or v == 0.0:
+            continue
+        s = scale[j, 1] if v > 0.0 else scale[j, 0]
+        if s > 0.0:
+            activity[g] = max(activity[g], min(abs(v) / s, 1.0))
+
+
+@_compiled_loop
+def _add_faded(flat, high, masks, activity, n) -> None:
+    """flat += high, each vertex's share of the high-level move kept by the regions' activity."""
+    quiet = True
+    for g in range(activity.shape[0]):
+        if activity[g] != 0.0:
+            quiet = False
+    if quiet:
+        for j in range(flat.shape[0]):
+            flat[j] += high[j]
+        return
+    for v in range(n):
+        keep = 0.0
+        for g in range(activity.shape[0]):
+            keep += masks[g, v] * (1.0 - activity[g])
+        keep32 = np.float32(keep)
+        for k in range(3):
+            flat[k * n + v] += keep32 * high[k * n + v]
+
+
+@_compiled
+def _jaw_map(jaw, amounts) -> np.ndarray:
+    """(3, 4) affine map of the jaw: a turn by amounts[0] about the axis through the pivot, then
+    a slide of amounts[1] forward and amounts[2] sideways."""
+    m = _about(axis_rotation(jaw[3:6], amounts[0]), jaw[:3]) if amounts[0] != 0.0 else _identity()
+    for i in range(3):
+        m[i, 3] += amounts[1] * jaw[6 + i] + amounts[2] * jaw[9 + i]
+    return m
 
 
 @_compiled_loop

@@ -10,21 +10,48 @@ from player import Animator, Rig, head_rotation, rotation_matrices
 
 
 def reference_curve(value: float, refs: list[float], deltas: list[np.ndarray]) -> np.ndarray:
-    """Piecewise-linear through (0, 0) and (ref_i, D_i), extended past the ends; written plainly."""
-    nodes = [0.0, *refs]
-    values = [np.zeros_like(deltas[0]), *deltas]
-    order = np.argsort(nodes)
-    nodes = [nodes[i] for i in order]
-    values = [values[i] for i in order]
+    """Piecewise-linear through (0, 0) and (ref_i, D_i), held at the outermost key past it and
+    zero on a side without keys; written plainly."""
+    side = [(r, d) for r, d in zip(refs, deltas, strict=True) if r * value > 0]
+    if not side:
+        return np.zeros_like(deltas[0])
+    side.sort(key=lambda rd: abs(rd[0]))
+    nodes = [0.0] + [abs(r) for r, _ in side]
+    moves = [np.zeros_like(deltas[0])] + [d for _, d in side]
+    x = min(abs(value), nodes[-1])
     for k in range(len(nodes) - 1):
-        a, b = nodes[k], nodes[k + 1]
-        last = k == len(nodes) - 2
-        if value <= b or last:
-            if value < a and k > 0:
-                continue
-            t = (value - a) / (b - a)
-            return values[k] + t * (values[k + 1] - values[k])
+        if x <= nodes[k + 1]:
+            t = (x - nodes[k]) / (nodes[k + 1] - nodes[k])
+            return moves[k] + t * (moves[k + 1] - moves[k])
     raise AssertionError
+
+
+def reference_effective_values(rig: Rig, values: np.ndarray) -> np.ndarray:
+    """`player.decouple`'s bounded least squares, solved by scipy instead of the active set."""
+    from scipy.optimize import lsq_linear
+
+    c = rig.coupling
+    v = values[c.columns]
+    out = values.copy()
+    if np.count_nonzero(v) < 2:
+        return out
+    table = np.where(v[None, :] >= 0, c.positive, c.negative)
+    first = np.where(v >= 0, c.first[:, 1], c.first[:, 0])
+    last_up, last_down = c.last[:, 1], c.last[:, 0]
+    alpha = np.where(first > 0, np.minimum(np.abs(v) / (0.1 * np.maximum(first, 1e-300)), 1), 0)
+    follow = 0.1 + 100.0 * (1 - alpha)
+    low = np.maximum(np.minimum(0, 1.5 * v), -last_down)
+    high = np.minimum(np.maximum(0, 1.5 * v), last_up)
+    fixed = low >= high
+    a = np.vstack([np.sqrt(alpha)[:, None] * table, np.diag(np.sqrt(follow))])
+    b = np.concatenate([np.sqrt(alpha) * v, np.sqrt(follow) * v])
+    u = np.where(fixed, low, 0.0)
+    free = ~fixed
+    if free.any():
+        rhs = b - a[:, fixed] @ u[fixed]
+        u[free] = lsq_linear(a[:, free], rhs, bounds=(low[free], high[free]), tol=1e-12).x
+    out[c.columns] = u
+    return out
 
 
 def rodrigues(axis, angle):
@@ -33,9 +60,13 @@ def rodrigues(axis, angle):
     return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
 
 
-def reference_positions(model: afm.AnimatableFaceModel, values, viseme, expression) -> dict:
-    """The composition rule, part by part, with loops and dense arrays."""
+def reference_positions(rig: Rig, values, viseme, expression) -> dict:
+    """The composition rule, part by part, with loops and dense arrays: the keys at the frame's
+    effective values, the visemes and expressions faded where low-level FAPs drive their region,
+    the rigid channels, the head."""
+    model = rig.model
     out = {name: part.vertices.astype(np.float64).copy() for name, part in model.parts.items()}
+    effective = reference_effective_values(rig, np.asarray(values, np.float64))
     for number, keys in model.fap_targets.items():
         for name, part in model.parts.items():
             dense = []
@@ -46,7 +77,7 @@ def reference_positions(model: afm.AnimatableFaceModel, values, viseme, expressi
                     d[disp.indices] = disp.deltas
                 dense.append(d)
             out[name] += reference_curve(
-                float(values[number - 1]), [k.reference for k in keys], dense
+                float(effective[number - 1]), [k.reference for k in keys], dense
             )
     weights = {}
     for select, w in ((viseme[0], viseme[2] / 63), (viseme[1], 1 - viseme[2] / 63)):
@@ -55,12 +86,21 @@ def reference_positions(model: afm.AnimatableFaceModel, values, viseme, expressi
     for select, intensity in ((expression[0], expression[1]), (expression[2], expression[3])):
         if select:
             weights[("e", select)] = weights.get(("e", select), 0) + intensity / 63
+    regions = rig.regions
+    activity = np.zeros(len(regions.masks))
+    for column in range(68):
+        region, value = regions.fap_region[column], values[column]
+        scale = regions.scale[column, 1 if value > 0 else 0]
+        if region >= 0 and value != 0 and scale > 0:
+            activity[region] = max(activity[region], min(abs(value) / scale, 1.0))
+    keep = (regions.masks * (1 - activity)[:, None]).sum(axis=0)
     for (kind, number), w in weights.items():
         target = (model.visemes if kind == "v" else model.expressions).get(number)
         if target is None:
             continue
         for name, disp in target.displacements.items():
-            out[name][disp.indices] += w * disp.deltas
+            kept = keep[rig.part_slices[name]][disp.indices, None]
+            out[name][disp.indices] += w * kept * disp.deltas
     for channel in model.rigid:
         amount = values[channel.fap - 1] * channel.per_unit
         p = out[channel.part]
@@ -98,18 +138,20 @@ def random_frames(model, rng, n):
         + [np.zeros(n)] * 2,
         1,
     )
+    # the first frames barely drive their low-level FAPs, so the visemes and expressions play
+    values[: n // 2, :47] *= rng.uniform(0, 0.05, (n // 2, 1))
     return values, viseme.astype(np.int64), expression.astype(np.int64)
 
 
 @pytest.mark.parametrize("seed", range(5))
 def test_blending_matches_the_reference(seed):
     model = random_model(seed)
-    rig = Rig(model)
+    rig = Rig(model, contact=False)
     rng = np.random.default_rng(100 + seed)
     values, viseme, expression = random_frames(model, rng, 6)
     batch = rig.batch(values, viseme, expression)
     for f in range(len(values)):
-        expected = reference_positions(model, values[f], viseme[f], expression[f])
+        expected = reference_positions(rig, values[f], viseme[f], expression[f])
         single = rig.positions(values[f], viseme[f], expression[f])
         for name, rows in rig.part_slices.items():
             scale = max(1.0, np.abs(expected[name]).max())
@@ -151,16 +193,18 @@ def single_key_model(reference: float) -> afm.AnimatableFaceModel:
 
 
 @pytest.mark.parametrize("reference", [1024.0, -600.0])
-def test_one_key_is_value_over_reference_on_both_sides(reference):
-    rig = Rig(single_key_model(reference))
-    for value in (-2 * reference, -0.5 * reference, 0.25 * reference, 3 * reference):
+def test_one_key_is_value_over_reference_up_to_it_then_holds(reference):
+    # Streams drive FAPs far past a model's keys: past its outermost key a target holds (more
+    # would tear the face), and it never plays backwards for a value of the other sign.
+    rig = Rig(single_key_model(reference), contact=False)
+    for value, weight in ((-2 * reference, 0.0), (0.25 * reference, 0.25), (3 * reference, 1.0)):
         values = np.zeros(68)
         values[2] = value
         weights = rig.weights(values[None], np.zeros((1, 4)), np.zeros((1, 6)))
-        assert weights[0, 0] == pytest.approx(value / reference)
+        assert weights[0, 0] == pytest.approx(weight)
         moved = rig.positions(values, np.zeros(4, np.int64), np.zeros(6, np.int64))
         np.testing.assert_allclose(
-            moved[4] - rig.neutral[4], np.array([1.0, 2.0, 3.0]) * value / reference, rtol=1e-5
+            moved[4] - rig.neutral[4], np.array([1.0, 2.0, 3.0]) * weight, rtol=1e-5
         )
 
 

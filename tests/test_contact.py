@@ -1,0 +1,61 @@
+"""The player's contact correction on the sample model: constructed frames that the blend alone
+gets wrong, and frames that need nothing."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import afm
+from player import Rig
+from player.checks import FrameChecker
+
+MODEL = Path(__file__).resolve().parent.parent / "samples" / "face.afm"
+NO_VISEME, NO_EXPRESSION = np.zeros(4, np.int64), np.zeros(6, np.int64)
+
+
+@pytest.fixture(scope="module")
+def rigs():
+    model = afm.load(MODEL)
+    on, off = Rig(model), Rig(model, contact=False)
+    return on, off, FrameChecker(on)
+
+
+def frame(**faps: float) -> np.ndarray:
+    values = np.zeros(68)
+    for name, value in faps.items():
+        values[int(name.removeprefix("fap")) - 1] = value
+    return values
+
+
+def both(rigs, values):
+    on, off, checker = rigs
+    corrected = on.positions(values, NO_VISEME, NO_EXPRESSION)
+    blended = off.positions(values, NO_VISEME, NO_EXPRESSION)
+    return checker.check(blended), checker.check(corrected), corrected, blended
+
+
+def test_lips_pushed_through_each_other_are_separated(rigs):
+    # the upper lip lowered (FAPs 4, 51) and the lower lip raised (5, 52) as far as their keys go
+    values = frame(fap4=360, fap5=360, fap51=360, fap52=360)
+    blended, corrected, _, _ = both(rigs, values)
+    assert blended.lip_overlap[0] > 0.05  # the blend alone crosses the lips by 5% of MW0
+    assert corrected.lip_overlap[0] <= 0.01 and not corrected.failing()[0]
+
+
+def test_an_open_jaw_with_the_lip_pushed_back_keeps_the_teeth_inside(rigs):
+    values = frame(fap3=365, fap17=-300)  # jaw open, upper lip pushed back onto the teeth
+    blended, corrected, _, _ = both(rigs, values)
+    assert blended.mouth_contacts[0] > 0  # the teeth come through the blended lip
+    assert corrected.mouth_contacts[0] == 0 and not corrected.failing()[0]
+
+
+@pytest.mark.parametrize("faps", [{"fap4": -150}, {"fap61": 36}, {"fap12": -150, "fap13": -150}])
+def test_a_frame_with_nothing_to_correct_is_unchanged_bit_for_bit(rigs, faps):
+    _, _, corrected, blended = both(rigs, frame(**faps))
+    assert np.array_equal(corrected, blended)
+
+
+def test_the_neutral_face_is_left_alone(rigs):
+    on, _, _ = rigs
+    assert np.array_equal(on.positions(np.zeros(68), NO_VISEME, NO_EXPRESSION), on.neutral)
