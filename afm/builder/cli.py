@@ -76,10 +76,8 @@ def command(
     for note in inputs.notes:
         click.echo(f"note: {note}", err=True)
     high_level = 0 if low_level_only else 14 + 6  # visemes and expressions
-    directions = [
-        1 + (a.negative is not None) for n, a in FAP_ACTIONS.items() if not faps or n in faps
-    ]
-    total = sum(directions) + high_level
+    # one step a FAP (all its keys, both ways), one a viseme or expression
+    total = sum(1 for n in FAP_ACTIONS if not faps or n in faps) + high_level
     jobs = jobs or default_jobs()
     with _progress(total, quiet) as progress, user_errors():
         model, build = synthesize(

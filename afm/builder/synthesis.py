@@ -551,8 +551,9 @@ def _direction_keys(
     (`mapping.key_ladder`), each fitted from the last one's equilibrium. The climb stops where
     the anatomy saturates (a key that would move the feature point less than `MIN_GAIN` further
     than the last: the muscles at their limits, the tissue stiffened) or where a stronger key
-    fails its checks; that last attempt is reported, not kept. Beyond the strongest key the
-    player holds its shape."""
+    fails its checks; that attempt is reported, not kept, and the value half-way to it is tried
+    once (the jaw of the sample head opened to 365 units and failed at 800 with the teeth through
+    the lip; 580 passes). Beyond the strongest key the player holds its shape."""
     out = []
     ladder = key_ladder(task.number, sign, task.reference)
     report, key, fit = _build_key(
@@ -562,10 +563,19 @@ def _direction_keys(
     for requested in ladder[1:]:
         if key is None:
             break
-        last = key
+        last, last_fit = key, fit
         report, key, fit = _attempt_key(
             synth, task.number, sign, requested, actuators, task.vertex, task.threshold, fit
         )
+        if key is None and report.reason.startswith(RETRY):
+            out.append((report, key))
+            between = (abs(last.reference) + requested) / 2
+            report, key, fit = _attempt_key(
+                synth, task.number, sign, between, actuators, task.vertex, task.threshold, last_fit
+            )
+            ladder_ends = True
+        else:
+            ladder_ends = False
         if key is not None and abs(key.reference) < (1 + MIN_GAIN) * abs(last.reference):
             report.supported, key = False, None
             report.reason = (
@@ -573,6 +583,8 @@ def _direction_keys(
                 f"{last.reference:g}"
             )
         out.append((report, key))
+        if ladder_ends:
+            break
     return out
 
 
