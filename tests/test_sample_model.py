@@ -34,10 +34,8 @@ def test_the_sample_model_is_built_from_the_sample_head(sample):
 def test_every_key_of_the_sample_is_what_the_report_vouches_for(sample):
     model, report = sample
     built = [k for k in report["keys"] if k["supported"]]
-    # 67 since the fit is a Levenberg-Marquardt iteration from the linearised equilibrium (it
-    # was 65): every direction of the map now comes within 20 degrees, and the 8 that only
-    # guide forces move (no muscle, no jaw) are left out
-    assert len(built) >= 67 and len(model.visemes) == 14 and len(model.expressions) == 6
+    # 154 keys since each FAP has keys up its range (67 with one key a direction)
+    assert len(built) >= 140 and len(model.visemes) == 14 and len(model.expressions) == 6
     for key in built:
         assert 0.85 <= key["ratio"] <= 1.15 and key["angle"] <= MAX_ANGLE, key
         assert key["inverted_triangles"] == key["inside_skull"] == key["inside_eyes"] == 0, key
@@ -52,7 +50,8 @@ def test_every_key_of_the_sample_is_what_the_report_vouches_for(sample):
 def test_the_sample_blinks_and_turns_its_eyes(sample):
     model, _ = sample
     assert all(any(k.reference > 0 for k in model.fap_targets[n]) for n in (19, 20))
-    assert {c.fap for c in model.rigid} >= {3, 23, 24, 25, 26}
+    assert {c.fap for c in model.rigid} >= {23, 24, 25, 26}
+    assert model.jaw is not None and {"teeth_lower", "tongue"} <= set(model.jaw.parts)
 
 
 def test_the_sample_plays_the_sample_speech_and_real_streams(sample):
@@ -99,3 +98,33 @@ def test_the_symmetric_sample_head_has_mirror_image_targets(sample):
             assert np.abs(flipped - field_r).max() < 0.01 * model.fapu.MW0, (left, right)
             compared += 1
     assert compared >= 20
+
+
+def test_the_keys_of_each_fap_climb_along_its_direction(sample):
+    # one key after another moves the feature point further along the FAP's direction, so the
+    # piecewise-linear curve through them is monotone
+    model, _ = sample
+    for number, keys in model.fap_targets.items():
+        fap = fapstream.FAPS[number]
+        part, vertex = model.fdps[fap.feature_point]
+        for sign in (-1, 1):
+            side = sorted(
+                (k for k in keys if np.sign(k.reference) == sign), key=lambda k: abs(k.reference)
+            )
+            along = [
+                sign
+                * float(k.displacements[part].dense(len(model.parts[part]))[vertex] @ fap.direction)
+                for k in side
+            ]
+            assert along == sorted(along) and all(a > 0 for a in along), (number, sign, along)
+
+
+def test_afm_check_passes_every_sample_and_corpus_stream_on_the_sample(sample):
+    from click.testing import CliRunner
+
+    from afm.cli import main
+
+    streams = sorted((ROOT / "samples").glob("*.fap")) + corpus_files("fap", "*/*.fap")
+    result = CliRunner().invoke(main, ["check", str(MODEL), *map(str, streams), "--quiet"])
+    assert result.exit_code == 0, result.output
+    assert result.output.count(" 0 fail (0.0%)") == len(streams)
