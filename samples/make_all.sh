@@ -17,8 +17,9 @@ python samples/make_streams.py
 # The small hand-made stream of the README's first command.
 python samples/make_demo.py
 
-# The face model, out of the simulation (about 4 minutes on two cores), its build report, and the
-# pictures in docs/: a frame of it, and a contact sheet of every target.
+# The face model, out of the simulation (two to four minutes on two cores), its build report, and
+# the pictures in docs/: a contact sheet of every target, the README's frame (a frame of the video
+# the README's main command makes) and sheets of frames of the sample speech and a corpus stream.
 afm build samples/head.obj samples/head.fdp -o samples/face.afm --report docs/face-build.json
-afm snapshot samples/face.afm -o docs/frame.png --viseme aa --expression joy=40 --camera three_quarter_left
 python samples/make_contact_sheet.py samples/face.afm docs/face-build.json docs/
+python samples/make_frame_sheet.py

@@ -116,6 +116,26 @@ def report_markdown(report: dict) -> str:
                 f"| {key['fap']} | {key['name']} | {'+' if key['sign'] > 0 else '-'} | "
                 f"{key['requested_reference']:g} | not built | | | | {key['reason']} | {key['seconds']:.1f} |"
             )
+    lines += ["", "## Keys and range per FAP", ""]
+    lines += [
+        "Each FAP is simulated at its reference value, then at doubling values up the range that "
+        "real streams drive it to (`afm.builder.mapping.FAP_RANGES`); the climb stops where the "
+        "anatomy saturates or a stronger key fails its checks. The player holds the last key's "
+        "shape beyond it.",
+        "",
+        "| FAP | name | range asked | keys built | top of the range reached |",
+        "|---|---|---|---|---|",
+    ]
+    for number in sorted({k["fap"] for k in report["keys"]}):
+        keys = [k for k in report["keys"] if k["fap"] == number]
+        asked = [k["requested_reference"] for k in keys]
+        built = sorted(k["reference"] for k in keys if k["supported"])
+        low, high = min(asked + [0]), max(asked + [0])
+        reach = f"{min(built + [0]):g} .. {max(built + [0]):g}" if built else "-"
+        lines.append(
+            f"| {number} | {keys[0]['name']} | {low:g} .. {high:g} | "
+            f"{', '.join(f'{b:g}' for b in built) or 'none'} | {reach} |"
+        )
     lines += ["", "## Unsupported FAPs", ""]
     lines += [
         f"* {n} {fapstream.FAPS[int(n)].name}: {why}" for n, why in report["unsupported"].items()

@@ -143,7 +143,9 @@ def test_a_strongly_compressed_lattice_reaches_equilibrium():
 
 
 def test_lip_contact_pushes_only_where_the_lips_overlap():
-    contact = LipContact(np.array([[0, 1], [2, 3]]), np.array([5.0, 5.0]), np.array([0.0, 1.0, 0.0]))
+    contact = LipContact(
+        np.array([[0, 1], [2, 3]]), np.array([5.0, 5.0]), np.array([0.0, 1.0, 0.0])
+    )
     every = np.arange(2)
     # pair (0, 1): the upper node 0.3 below the lower one; pair (2, 3): apart
     x = np.array([[0.1, -0.3, 0.2], [0.0, 0.0, 0.0], [1.0, 0.5, 0.0], [1.0, 0.0, 0.1]])
