@@ -286,3 +286,19 @@ def test_a_symmetric_head_has_a_mirror_symmetric_tissue():
         response_r = anatomy.linear_response({right: 1.0}, JawPose())
         flipped = response_l[mirror] * np.array([-1.0, 1.0, 1.0])
         assert np.abs(flipped - response_r).max() < 1e-9 * np.abs(response_l).max()
+
+
+def test_a_raised_brow_does_not_lift_the_lids_off_the_eye():
+    # the lids' margins slide on the eyeball (skull.EyeTether); without the tether the brow's
+    # frontalis pulled the upper lid's margin millimetres off the eye, onto the dark socket
+    anatomy, _ = head_anatomy()
+    tether = anatomy.lid_tether
+    assert tether is not None and len(tether.nodes) > 0
+    anatomy.solve({"frontalis_major_l": 0.6})
+    assert anatomy.last_stats.converged
+    x = anatomy.last_nodes
+    off = np.linalg.norm(x[tether.nodes] - tether.centres, axis=1) - tether.radii
+    assert off.max() < 0.01 * anatomy.fapu.MW0
+    # and the tether pulls only outwards: the lids close over the eye as before
+    anatomy.solve({"orbicularis_oculi_l": 0.5})
+    assert anatomy.last_stats.converged

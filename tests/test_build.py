@@ -17,11 +17,11 @@ from afm.builder.inputs import BuildInputs, load_inputs, skin_problems
 from afm.builder.mapping import FAP_ACTIONS, Configuration
 from afm.builder.synthesis import (
     FIT_ROUNDS,
-    MAX_ANGLE,
     Synthesizer,
     _close_enough,
     _high_level_target,
     _HighLevelTask,
+    max_angle,
     synthesize,
 )
 from afm.cli import main
@@ -116,8 +116,11 @@ def test_supported_keys_move_their_point_as_the_fap_says(build):
     supported = [k for k in report.keys if k.supported]
     assert supported, "at least some keys are built"
     for key in supported:
-        assert 0.85 <= key.ratio <= 1.15, key
-        assert key.angle <= MAX_ANGLE, key
+        # the move along the FAP's direction is the key's reference value (to the unit); the
+        # whole move is longer by the angle off it
+        along = key.ratio * np.cos(np.radians(key.angle))
+        assert along == pytest.approx(1.0, abs=0.05), key
+        assert key.angle <= max_angle(key.fap), key
         assert abs(key.reference) >= abs(key.requested_reference) / 3
         assert any(key.muscles.values()) or any(key.jaw.values()), key  # not guides alone
     # every key in the model is one the report vouches for

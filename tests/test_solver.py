@@ -177,3 +177,56 @@ def test_lips_pressed_together_meet_and_do_not_pass():
     gap = moved[vertex_of["2.2"], 1] - moved[vertex_of["2.3"], 1]
     assert gap < 0.1 * (points["2.2"][1] - points["2.3"][1])
     assert gaps.min() > -0.01 * anatomy.fapu.MW0
+
+
+def hinge_energy_and_forces(x, nodes, rest, weight):
+    from afm.builder.assembly import hinge_terms
+
+    forces = np.zeros_like(x)
+    none = np.zeros((0, 9))
+    energy = hinge_terms(
+        x, nodes, rest, weight, np.full((len(nodes), 16), -1, np.int64), forces, none, none
+    )
+    return energy, forces
+
+
+def test_the_skins_bending_forces_are_the_gradient_of_its_energy():
+    # two triangles folded about their shared edge (0, 1), bent from their rest angle
+    x = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.4, 0.9, 0.1], [0.6, -0.8, 0.5]])
+    nodes = np.array([[0, 1, 2, 3]])
+    rest, weight = np.array([0.3]), np.array([2.0])
+    energy, forces = hinge_energy_and_forces(x, nodes, rest, weight)
+    assert energy > 0
+    step = 1e-6
+    for node in range(4):
+        for axis in range(3):
+            moved = x.copy()
+            moved[node, axis] += step
+            ahead = hinge_energy_and_forces(moved, nodes, rest, weight)[0]
+            moved[node, axis] -= 2 * step
+            behind = hinge_energy_and_forces(moved, nodes, rest, weight)[0]
+            assert forces[node, axis] == pytest.approx(-(ahead - behind) / (2 * step), abs=1e-5)
+    # a rigid motion changes nothing: the forces sum to zero
+    np.testing.assert_allclose(forces.sum(axis=0), 0.0, atol=1e-9)
+
+
+def test_the_lid_tether_pulls_back_only_what_left_the_eye():
+    from afm.builder.skull import EyeTether
+
+    centre = np.array([0.0, 0.0, 0.0])
+    tether = EyeTether(np.array([0, 1]), np.tile(centre, (2, 1)), np.array([1.0, 1.0]), 5.0)
+    x = np.array([[0.0, 1.2, 0.3], [0.0, 0.0, 0.9]])  # node 0 off the eye, node 1 on its inside
+
+    def force(y):
+        out = np.zeros_like(y)
+        nodes, pulls = tether.forces(y, 1.0)
+        out[nodes] = pulls
+        return out
+
+    f = force(x)
+    assert not f[1].any() and f[0] @ x[0] < 0  # inwards, on the node that left
+    distance = np.linalg.norm(x[0])
+    assert tether.energy(x, 1.0) == pytest.approx(0.5 * 5.0 * (distance - 1.0) ** 2)
+    nodes, blocks = tether.stiffness(x, 1.0)
+    np.testing.assert_array_equal(nodes, [0])
+    np.testing.assert_allclose(numeric_jacobian(force, x)[:3, :3], blocks[0], atol=1e-5)

@@ -22,6 +22,7 @@ from afm.builder.skull import (
     AnchorPull,
     BoneAnchors,
     Eyeball,
+    EyeTether,
     Jaw,
     JawPose,
     above_the_bite,
@@ -36,6 +37,7 @@ from afm.builder.solver import (
 )
 from afm.builder.tissue import (
     DERMIS,
+    EPIDERMIS,
     HYPODERMIS,
     SKULL,
     Hinges,
@@ -68,6 +70,11 @@ class MissingFeaturePoints(AFMError):
 
 #: Dynamic-set systems (patterns and factorisations) an anatomy keeps besides the whole lattice's.
 KEPT_SYSTEMS = 8
+#: Skin within this distance of a drawn eyeball (a fraction of MW0: 2.5 mm) is its lids' margin
+#: and inner surface, which slide on the eye and do not leave it (`_lid_tether`), held by springs
+#: this many times a typical spring's stiffness per unit length.
+LID_REACH = 0.05
+LID_STIFFNESS = 30.0
 
 
 @dataclass
@@ -92,6 +99,7 @@ class Anatomy:
     lip_contact: LipContact | None = None
     hinges: Hinges | None = None
     jaw_anchors: BoneAnchors | None = None
+    lid_tether: EyeTether | None = None
     skipped_muscles: dict[str, list[str]] = field(default_factory=dict)
     build_seconds: float = 0.0
     _systems: dict = field(default_factory=dict)
@@ -191,10 +199,12 @@ class Anatomy:
     ) -> np.ndarray:
         system = self._system(dynamic)
         x, constraints, anchors = self._move_jaw(self.layers.positions.copy(), jaw)
-        load = M.MuscleLoad(
-            [(self.muscles[name], c * self.calibration(name)) for name, c in contractions.items()],
-            anchors=anchors,
-        )
+        active = [
+            (self.muscles[name], c * self.calibration(name)) for name, c in contractions.items()
+        ]
+        if self.lid_tether is not None:
+            active.append((self.lid_tether, 1.0))
+        load = M.MuscleLoad(active, anchors=anchors)
 
         # Large moves are taken in increments, each starting from the last (load continuation):
         # Newton's method converges from near, not from far. An increment that fails is halved
@@ -576,6 +586,8 @@ def build_anatomy(
     for eye in eyes or []:
         centre, radius = fit_sphere(eye.vertices)
         eyeballs.append(Eyeball(centre, radius))
+    spring_stiffness = float(np.median(springs.stiffness)) / float(np.median(springs.rest))
+    lid_tether = _lid_tether(layers, eyeballs, fapu.MW0, spring_stiffness)
     constraints = _constraints(layers, tied, jaw, eyeballs, list(mouth or []), fapu.MW0)
 
     masses = node_masses(layers)
@@ -601,6 +613,7 @@ def build_anatomy(
         constraints=constraints,
         diagonal=diagonal,
         force_scale=force_scale,
+        lid_tether=lid_tether,
         lip_contact=lip_contact(
             sides,
             columns_of_vertices,
@@ -761,6 +774,33 @@ def _constraints(
         constraints.sphere_centres.append(eye.centre)
         constraints.sphere_radii.append(np.full(len(nodes), eye.radius))
     return constraints
+
+
+def _lid_tether(
+    layers: NodeLayers, eyeballs: list[Eyeball], mw0: float, spring_stiffness: float
+) -> EyeTether | None:
+    """The lids' margins and inner surfaces stay on the eyeball: epidermis nodes within
+    LID_REACH of a drawn eye slide over it but do not leave their rest distance from its
+    centre. Without it a raised brow lifted the upper lid's margin 4-6 mm off the eye and showed
+    the dark socket behind it (VREng's surprise raises all six brow points: 10 mm). A stiff
+    one-sided spring rather than a hard constraint: held on the sphere, the lid's nodes chattered
+    against the skull's half-spaces and a frontalis solve did not converge."""
+    nodes, centres, radii = [], [], []
+    for eye in eyeballs:
+        surface = layers.node(EPIDERMIS, np.arange(layers.n_columns))
+        distance = np.linalg.norm(layers.positions[surface] - eye.centre, axis=1)
+        on_eye = distance < eye.radius + LID_REACH * mw0
+        nodes.append(surface[on_eye])
+        centres.append(np.tile(eye.centre, (int(on_eye.sum()), 1)))
+        radii.append(distance[on_eye])
+    if not nodes or not sum(len(n) for n in nodes):
+        return None
+    return EyeTether(
+        np.concatenate(nodes),
+        np.concatenate(centres),
+        np.concatenate(radii),
+        LID_STIFFNESS * spring_stiffness,
+    )
 
 
 def _teeth_planes(

@@ -127,21 +127,7 @@ def tetrahedron_terms(
         scale = modulus[t] / abs(rest[t])
         change = volume - rest[t]
         energy += 0.5 * scale * change * change
-        for m in range(4):
-            for i in range(3):
-                forces[nodes[t, m], i] -= scale * change * g[m, i]
-        if not blocks:
-            continue
-        for m in range(4):
-            for n in range(4):
-                target = slots[t, 4 * m + n]
-                if target < 0:
-                    continue
-                for i in range(3):
-                    for j in range(3):
-                        value = scale * g[m, i] * g[n, j]
-                        exact[target, 3 * i + j] += value
-                        definite[target, 3 * i + j] += value
+        _add_gauss_newton(nodes[t], slots[t], g, scale, change, blocks, forces, exact, definite)
     return energy
 
 
@@ -223,22 +209,29 @@ def hinge_terms(
         elif change < -np.pi:
             change += 2.0 * np.pi
         energy += 0.5 * weight[h] * change * change
-        for m in range(4):
-            for i in range(3):
-                forces[nodes[h, m], i] -= weight[h] * change * g[m, i]
-        if not blocks:
-            continue
-        for m in range(4):
-            for n in range(4):
-                target = slots[h, 4 * m + n]
-                if target < 0:
-                    continue
-                for i in range(3):
-                    for j in range(3):
-                        value = weight[h] * g[m, i] * g[n, j]
-                        exact[target, 3 * i + j] += value
-                        definite[target, 3 * i + j] += value
+        _add_gauss_newton(nodes[h], slots[h], g, weight[h], change, blocks, forces, exact, definite)
     return energy
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _add_gauss_newton(nodes, slots, g, weight, change, blocks, forces, exact, definite) -> None:
+    """A four-node term of energy weight / 2 * change^2 with gradient ``g`` (4, 3) of the
+    change: its forces, and its Gauss-Newton stiffness weight g g^T into the 4 x 4 slots."""
+    for m in range(4):
+        for i in range(3):
+            forces[nodes[m], i] -= weight * change * g[m, i]
+    if not blocks:
+        return
+    for m in range(4):
+        for n in range(4):
+            target = slots[4 * m + n]
+            if target < 0:
+                continue
+            for i in range(3):
+                for j in range(3):
+                    value = weight * g[m, i] * g[n, j]
+                    exact[target, 3 * i + j] += value
+                    definite[target, 3 * i + j] += value
 
 
 @njit(cache=True, nogil=True)

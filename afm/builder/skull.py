@@ -241,6 +241,42 @@ class AnchorPull:
         return self.nodes, self.stiffness[:, None, None] * np.eye(3)[None]
 
 
+@dataclass(frozen=True)
+class EyeTether:
+    """Nodes that may slide over an eyeball but not leave it: past its rest distance ``radii``
+    from the eye's centre a node is pulled back by a spring of stiffness ``spring`` (force per
+    unit length). It has a muscle's interface (`muscles.MuscleLoad` takes it among the active pulls;
+    the contraction is ignored: a constraint is not scaled with the load)."""
+
+    nodes: np.ndarray
+    centres: np.ndarray  # (n, 3)
+    radii: np.ndarray
+    spring: float
+
+    def _beyond(self, positions: np.ndarray):
+        offset = positions[self.nodes] - self.centres
+        distance = np.linalg.norm(offset, axis=1)
+        over = distance - self.radii
+        out = over > 0.0
+        unit = offset[out] / distance[out, None]
+        return out, over[out], distance[out], unit
+
+    def forces(self, positions: np.ndarray, contraction: float) -> tuple[np.ndarray, np.ndarray]:
+        out, over, _, unit = self._beyond(positions)
+        return self.nodes[out], -self.spring * over[:, None] * unit
+
+    def energy(self, positions: np.ndarray, contraction: float) -> float:
+        _, over, _, _ = self._beyond(positions)
+        return float(0.5 * self.spring * (over**2).sum())
+
+    def stiffness(self, positions: np.ndarray, contraction: float) -> tuple[np.ndarray, np.ndarray]:
+        """-d force / d position: k (u u^T + (1 - r / d)(I - u u^T)) at the nodes beyond."""
+        out, over, distance, unit = self._beyond(positions)
+        radial = unit[:, :, None] * unit[:, None, :]
+        sideways = (over / distance)[:, None, None] * (np.eye(3)[None] - radial)
+        return self.nodes[out], self.spring * (radial + sideways)
+
+
 @dataclass
 class Eyeball:
     """An eyeball as a sphere that eyelid nodes may not enter."""

@@ -55,6 +55,18 @@ from afm.model import (
 )
 
 MAX_ANGLE = 20.0  # degrees between the achieved move and the FAP's direction
+#: The eyelids' margins slide on the eyeball (`skull.EyeTether`): a lid opening or closing by
+#: most of its travel follows the globe's curve, back as well as up or down (27 degrees off the
+#: vertical for the upper lid's opening on the sample head).
+EYELID_MAX_ANGLE = 35.0
+EYELID_FAPS = (19, 20, 21, 22)
+
+
+def max_angle(number: int) -> float:
+    """How far (degrees) a key of FAP ``number`` may move its point off the FAP's direction."""
+    return EYELID_MAX_ANGLE if number in EYELID_FAPS else MAX_ANGLE
+
+
 # What the fit's amounts cost, against missing the target, per unit and relative to the strongest
 # actuator's linearised move: muscles first, in moderation; guide forces only for what the
 # muscles and the jaw cannot do.
@@ -665,7 +677,7 @@ def _attempt_key(
             "(guide forces alone would)"
         )
         return report, None, fit
-    if angle > MAX_ANGLE:
+    if angle > max_angle(number):
         report.reason = (
             f"the anatomy moves feature point {fap.feature_point} {angle:.0f} degrees "
             "off the FAP's direction"
