@@ -11,7 +11,8 @@ Each frame is checked on the skin, with head rotation set aside (it turns everyt
    triangle it did not cross at rest (an inner lip coming out through the chin: the first four
    checks passed frames that showed it). Where the upper lip's edge meets the lower lip's, the
    two may touch through each other by a fraction of a millimetre as lips pressed together do;
-   that is the lips check's to judge, not this one's;
+   that is the lips check's to judge, not this one's. Where the mesh crosses itself at rest,
+   pairs within a ring of triangles of that overlap are the mesh's own;
 5. **crease**: the 99th percentile, over the skin's inner edges, of the change of the dihedral
    angle from rest is at most 30 degrees in a frame, and at most 25 for a single key, viseme or
    expression at its own value (`check_targets`): an artist's blend shape stays within 6-24.
@@ -188,7 +189,12 @@ class FrameChecker:
         self._rest_contacts = {
             part.name: _pair_set(self._contacts(neutral, part)) for part in self._mouth + self._eyes
         }
-        self._rest_self = _pair_set(self_crossings(rest, self._triangles))
+        rest_crossed = self_crossings(rest, self._triangles)
+        self._rest_self = _pair_set(rest_crossed)
+        # Where a mesh crosses itself at rest (CANDIDE-3's upper lids do), the overlap changes
+        # partners as the skin slides: pairs of triangles within a ring of it are the mesh's
+        # own, not the player's.
+        self._overlapping = _ring(self._triangles, np.unique(rest_crossed))
         points = {
             n: self.model.parts[p].vertices[i].astype(np.float64)
             for n, (p, i) in self.model.fdps.items()
@@ -245,6 +251,7 @@ class FrameChecker:
             crossed = self_crossings(welded, self._triangles)
             lips = self._lip_of_triangle[crossed]
             crossed = crossed[~(lips[:, 0] * lips[:, 1] == UPPER * LOWER)]
+            crossed = crossed[~self._overlapping[crossed].all(axis=1)]
             out.self_contacts[f] = len(_pair_set(crossed) - self._rest_self)
             for part in self._mouth + self._eyes:
                 new = _pair_set(self._contacts(stacked[f], part)) - self._rest_contacts[part.name]
@@ -259,6 +266,16 @@ class FrameChecker:
         points = stacked[self.rig.part_slices[part.name]]
         skin = stacked[self._skin_rows]
         return crossing_pairs(points, part.triangles, skin, self.model.skin.triangles)
+
+
+def _ring(triangles: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    """(T,) bool: the ``chosen`` triangles and every triangle that shares a vertex with one."""
+    marked = np.zeros(len(triangles), bool)
+    if len(chosen):
+        touched = np.zeros(int(triangles.max()) + 1, bool)
+        touched[triangles[chosen].ravel()] = True
+        marked = touched[triangles].any(axis=1)
+    return marked
 
 
 def _pair_set(pairs: np.ndarray) -> set[tuple[int, int]]:
