@@ -11,7 +11,7 @@ import afm
 import fapstream
 import player
 from afm.builder.inputs import load_inputs
-from afm.builder.synthesis import MAX_ANGLE
+from afm.builder.synthesis import max_angle
 
 ROOT = Path(__file__).resolve().parent.parent
 MODEL, REPORT = ROOT / "samples" / "face.afm", ROOT / "docs" / "face-build.json"
@@ -34,10 +34,11 @@ def test_the_sample_model_is_built_from_the_sample_head(sample):
 def test_every_key_of_the_sample_is_what_the_report_vouches_for(sample):
     model, report = sample
     built = [k for k in report["keys"] if k["supported"]]
-    # 154 keys since each FAP has keys up its range (67 with one key a direction)
+    # 150 keys since each FAP has keys up its range (67 with one key a direction)
     assert len(built) >= 140 and len(model.visemes) == 14 and len(model.expressions) == 6
     for key in built:
-        assert 0.85 <= key["ratio"] <= 1.15 and key["angle"] <= MAX_ANGLE, key
+        along = key["ratio"] * np.cos(np.radians(key["angle"]))
+        assert along == pytest.approx(1.0, abs=0.05) and key["angle"] <= max_angle(key["fap"]), key
         assert key["inverted_triangles"] == key["inside_skull"] == key["inside_eyes"] == 0, key
     for number, keys in model.fap_targets.items():
         vouched = sorted(k["reference"] for k in built if k["fap"] == number)
