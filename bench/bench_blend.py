@@ -59,7 +59,9 @@ def face_sized_model(n_vertices: int, seed: int = 0) -> afm.AnimatableFaceModel:
 
 
 def measure(n_vertices: int, frames: int = 1000) -> tuple:
-    rig = Rig(face_sized_model(n_vertices))
+    # random triangles have no lips or teeth to keep apart: the contact pass is measured on the
+    # procedural head (`measure_contact`)
+    rig = Rig(face_sized_model(n_vertices), contact=False)
     rng = np.random.default_rng(1)
     values = rng.uniform(-600, 600, (frames, 68))
     viseme = np.column_stack(
@@ -195,7 +197,7 @@ def main() -> None:
     print("  target: one frame with contact within 2x the bare product at V=10,000")
     rows = [measure(n) for n in (2000, 10000, 50000)]
     print_table(
-        "blending: Rig (weights + product + rigid + head) vs bare dense weights @ deltas",
+        "blending: Rig without contact (weights + decoupling + product + rigid + head) vs bare",
         (
             "skin V",
             "targets",

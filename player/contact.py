@@ -77,7 +77,7 @@ class ContactTables:
 
     The skin vertices that may move form a region, numbered 0..R-1: ``first`` (R,) the stacked
     row read for each, ``members`` / ``member_start`` (CSR) every stacked row written for it
-    (its seam copies too). ``spread_*`` is the (R x R) spreading kernel in CSR (receiver rows).
+    (its seam copies too). ``spread_*`` is the (R x R) spreading kernel in CSR (source rows).
     ``lip_upper`` and ``lip_lower`` the region vertices of the lips' edges and facing surfaces,
     with their rest positions, and ``up`` (3,). One proxy per tooth, tongue or
     eye part: its part number, the test points it tests with the clearance each keeps, and a
@@ -89,8 +89,8 @@ class ContactTables:
     first: np.ndarray
     member_start: np.ndarray
     members: np.ndarray
-    spread_start: np.ndarray
-    spread_source: np.ndarray
+    spread_start: np.ndarray  # (R + 1,) each source's receivers, in CSR
+    spread_receiver: np.ndarray
     spread_weight: np.ndarray
     lip_upper: np.ndarray  # (U,)
     lip_lower: np.ndarray  # (L,)
@@ -181,7 +181,7 @@ def contact_tables(
     number = np.full(len(x), -1, np.int64)
     number[region] = np.arange(len(region))
     receivers, sources = number[receivers], number[sources]
-    order = np.lexsort((sources, receivers))
+    order = np.lexsort((receivers, sources))
     receivers, sources, weights = receivers[order], sources[order], weights[order]
 
     copies = np.flatnonzero(number[welded.representative] >= 0)
@@ -195,8 +195,8 @@ def contact_tables(
         first=(offset + welded.first[region]).astype(np.int64),
         member_start=np.searchsorted(owner[by_owner], np.arange(len(region) + 1)).astype(np.int64),
         members=(offset + copies[by_owner]).astype(np.int64),
-        spread_start=np.searchsorted(receivers, np.arange(len(region) + 1)).astype(np.int64),
-        spread_source=sources.astype(np.int64),
+        spread_start=np.searchsorted(sources, np.arange(len(region) + 1)).astype(np.int64),
+        spread_receiver=receivers.astype(np.int64),
         spread_weight=weights.astype(np.float64),
         lip_upper=number[upper],
         lip_lower=number[lower],
@@ -515,7 +515,7 @@ def correct(flat, n, maps, t) -> bool:
     """Correct one frame's coordinate-major positions ``flat`` (3n,) in place; ``maps`` (P, 3, 4)
     are the parts' affine maps this frame (rest -> now, before head rotation); ``t`` the
     `ContactTables` arrays. Returns whether anything moved."""
-    (first, member_start, members, spread_start, spread_source, spread_weight, lip_upper,
+    (first, member_start, members, spread_start, spread_receiver, spread_weight, lip_upper,
      lip_lower, lip_upper_rest, lip_lower_rest, lip_reach, up,
      proxy_part, proxy_start, proxy_vertex_stop, proxy_groups, group_start, group_stop,
      group_corners, group_allowance, region_rest, clearance, allowance, test_vertices,
@@ -553,7 +553,7 @@ def correct(flat, n, maps, t) -> bool:
             break
         moved = True
         if round_ < ROUNDS:
-            _spread(p, push, hit, dirty, spread_start, spread_source, spread_weight)
+            _spread(p, push, hit, dirty, spread_start, spread_receiver, spread_weight)
         else:  # what the spread rounds left: each push where it is, whole
             for i in range(r):
                 if hit[i]:
@@ -781,25 +781,29 @@ def _across_pushes(p, push, hit, vertex, triangle, weights, least) -> bool:
 
 
 @_compiled
-def _spread(p, push, hit, dirty, start, source, weight) -> None:
+def _spread(p, push, hit, dirty, start, receiver, weight) -> None:
     """Move every region vertex by the weighted mean of the pushes near it (a pushed vertex's
-    own weight is 1, so alone it moves by its whole push); ``dirty`` says which moved."""
+    own weight is 1, so alone it moves by its whole push); ``dirty`` says which moved. The
+    kernel is read from each pushed vertex out (``start``, ``receiver``, ``weight``: source-major
+    CSR), so a round costs the few pushes it has, not the whole region."""
     r = p.shape[0]
     moves = np.zeros((r, 3))
-    for i in range(r):
-        total = 0.0
-        for j in range(start[i], start[i + 1]):
-            s = source[j]
-            if not hit[s]:
-                continue
+    total = np.zeros(r)
+    dirty[:] = False
+    for s in range(r):
+        if not hit[s]:
+            continue
+        for j in range(start[s], start[s + 1]):
+            i = receiver[j]
             w = weight[j]
-            total += w
+            total[i] += w
             for k in range(3):
                 moves[i, k] += w * push[s, k]
-        if total > 1.0:
-            for k in range(3):
-                moves[i, k] /= total
+            dirty[i] = True
     for i in range(r):
-        dirty[i] = moves[i, 0] != 0.0 or moves[i, 1] != 0.0 or moves[i, 2] != 0.0
+        if not dirty[i]:
+            continue
+        scale = 1.0 / total[i] if total[i] > 1.0 else 1.0
         for k in range(3):
-            p[i, k] += moves[i, k]
+            p[i, k] += scale * moves[i, k]
+        dirty[i] = moves[i, 0] != 0.0 or moves[i, 1] != 0.0 or moves[i, 2] != 0.0

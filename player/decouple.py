@@ -152,6 +152,17 @@ def effective_values(values, columns, positive, negative, first, last, out) -> N
         free[i] = low[i] < high[i]
         if not free[i]:
             u[i] = low[i]
+            continue
+        # a FAP whose key couples with no other driven one is a problem of its own: solved
+        # here, it stays out of the dense solve (most of a frame's FAPs, on most models)
+        alone = True
+        for j in range(n):
+            if j != i and h[i, j] != 0.0:
+                alone = False
+                break
+        if alone:
+            u[i] = min(max(g[i] / h[i, i], low[i]), high[i])
+            free[i] = False
     for _ in range(n + 1):
         index = np.flatnonzero(free)
         if index.shape[0] == 0:
