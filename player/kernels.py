@@ -149,13 +149,20 @@ def pose(
         fade = 1.0
         if any_high:
             _region_activity(values[f], fap_region, scale, activity)
-            if high.shape[0] == 0:
+            fade = 1.0 - activity[0]
+            # where low-level FAPs drive every region fully, no high-level move is kept
+            silenced = True
+            for g in range(activity.shape[0]):
+                if activity[g] < 1.0:
+                    silenced = False
+            if silenced:
+                pass
+            elif high.shape[0] == 0:
                 scratch[:] = 0.0
                 _add_rows(scratch, weights[f], rows, first_high)
                 _add_faded(flat[f], scratch, masks, activity, n)
             else:
                 _add_faded(flat[f], high[f], masks, activity, n)
-            fade = 1.0 - activity[0]
         amounts = np.zeros(3)
         for r in range(rows.shape[0]):
             w = weights[f, r]
