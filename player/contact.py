@@ -57,7 +57,8 @@ SAMPLE_SPACING = 0.04
 GRID_CELLS = 64
 GRID_PAD = 0.05
 #: A coarse grid over the same box says where the part is surely farther than any clearance, so
-#: that most test points never read the fine grid (7 MB a part: a read of it is a cache miss).
+#: that most test points never reach the fine test (on the sample face it halved the parts'
+#: share of a frame).
 COARSE_CELLS = 32
 #: Width of the spreading, as a fraction of MW0, and at least this many edges.
 SPREAD = 0.03
@@ -66,8 +67,7 @@ ROUNDS = 4
 RIGID_ROLES = ("teeth_upper", "teeth_lower", "tongue", "eye_l", "eye_r")
 
 _compiled = numba.njit(cache=True, nogil=True)
-# The helpers of the inner loops are inlined: a call that passes a dozen arrays costs more than
-# the test it makes (numba counts references to each array on the way in and out).
+# The small helpers of the inner loops are inlined into them.
 _inlined = numba.njit(cache=True, nogil=True, inline="always")
 
 
