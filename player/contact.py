@@ -449,8 +449,9 @@ def _proxy(part, x: np.ndarray, samples: _Samples, mw0: float) -> _Proxy:
     shape = np.maximum(np.ceil((high - low) / cell).astype(np.int64), 1)
     axes = [low[k] + (np.arange(shape[k]) + 0.5) * cell for k in range(3)]
     centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    _, grid = tree.query(centres)
-    coarse_cell, coarse = _coarse_grid(points, part.triangles, low, high)
+    _, grid = tree.query(centres, workers=-1)
+    grid = grid.reshape(tuple(shape))
+    coarse_cell, coarse = _coarse_grid(points, part.triangles, low, high, (grid, cell, normals))
     clearance = np.minimum(MARGIN * mw0, 0.5 * gap)
     # The gap is about a distance: a point that moved less than this relative to the part is
     # still outside its clearance (one cell less, for the grid's nearest vertex).
@@ -472,24 +473,28 @@ def _proxy(part, x: np.ndarray, samples: _Samples, mw0: float) -> _Proxy:
         normals=normals,
         origin=low,
         cell=cell,
-        grid=grid.reshape(tuple(shape)),
+        grid=grid,
         coarse_cell=coarse_cell,
         coarse=coarse,
     )
 
 
-def _coarse_grid(points, triangles, low, high) -> tuple[float, np.ndarray]:
+def _coarse_grid(points, triangles, low, high, fine) -> tuple[float, np.ndarray]:
     """Cells of 1/COARSE_CELLS of the box, each with a distance that every point in it is at
     least as far outside the part: the centre's distance to the nearest of points sampled over
     the part's triangles, less the samples' spacing and half the cell's diagonal. A cell that
-    may reach into the part is -1: its points are always looked at."""
+    may reach into the part is -1: its points are always looked at. Only distances up to a few
+    cells are looked for (a cell farther off is as good as any far one, and the search for
+    the nearest sample from inside a hollow eyeball was slow); whether such a cell is inside
+    the part, the fine grid's nearest vertex says (``fine``: its (nx, ny, nz) vertices, cell
+    size and the part's vertex normals)."""
     from scipy.spatial import cKDTree
 
     cell = float((high - low).max()) / COARSE_CELLS
     shape = np.maximum(np.ceil((high - low) / cell).astype(np.int64), 1)
     axes = [low[k] + (np.arange(shape[k]) + 0.5) * cell for k in range(3)]
     centres = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    samples = _triangle_samples(points, triangles, 0.25 * cell, most=64)
+    samples = _triangle_samples(points, triangles, 0.5 * cell, most=16)
     spacing = samples.spacing
     t = np.asarray(triangles, np.int64)
     corners = points[t]
@@ -500,9 +505,19 @@ def _coarse_grid(points, triangles, low, high) -> tuple[float, np.ndarray]:
                                                            points[samples.vertices])])  # fmt: skip
     normal_of = np.concatenate([np.repeat(face_normals, 3, axis=0),
                                 face_normals[samples.triangles]])  # fmt: skip
-    distance, nearest = cKDTree(on).query(centres)
-    safe = distance - spacing - 0.5 * np.sqrt(3.0) * cell
-    side = np.einsum("ij,ij->i", centres - on[nearest], normal_of[nearest])
+    lost = spacing + 0.5 * np.sqrt(3.0) * cell
+    far = lost + 4.0 * cell
+    distance, nearest = cKDTree(on).query(centres, distance_upper_bound=far, workers=-1)
+    found = np.isfinite(distance)
+    safe = np.where(found, distance, far) - lost
+    side = np.zeros(len(centres))
+    hit = np.flatnonzero(found)
+    side[hit] = np.einsum("ij,ij->i", centres[hit] - on[nearest[hit]], normal_of[nearest[hit]])
+    grid, fine_cell, normals = fine
+    index = np.clip(((centres - low) / fine_cell).astype(np.int64), 0, np.array(grid.shape) - 1)
+    vertex = grid[index[:, 0], index[:, 1], index[:, 2]]
+    away = np.flatnonzero(~found)
+    side[away] = np.einsum("ij,ij->i", centres[away] - points[vertex[away]], normals[vertex[away]])
     safe[(side <= 0.0) | (safe <= 0.0)] = -1.0
     return cell, safe.reshape(tuple(shape))
 
