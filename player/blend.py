@@ -247,7 +247,9 @@ class Rig:
         values, viseme, expression = _frames(values, viseme, expression)
         weights = self._weights(values, viseme, expression)
         flat = weights[:, : self._first_high] @ self._low_rows
-        high = weights[:, self._first_high :] @ self._high_rows
+        high_weights = weights[:, self._first_high :]
+        # a stream without visemes and expressions skips their product
+        high = high_weights @ self._high_rows if high_weights.any() else self._no_high
         out = np.empty((len(values), self.n_vertices, 3), np.float32)
         kernels.pose(
             flat, high, values, weights, self._rows, self._first_high, *self._pose_tables, out

@@ -122,8 +122,8 @@ def pose(
 
     ``flat`` holds the neutral face and the low-level keys at their weights (N, R) ``weights``;
     the visemes and expressions (rows ``first_high`` onwards of (R, 3V) ``rows``) come from
-    ``high`` (N, 3V), or, when ``high`` has no rows, from their rows with a weight other than
-    0, and are faded region by region where low-level FAPs drive the region (`player.regions`:
+    ``high`` (N, 3V), or, when ``high`` has no rows (one frame, or a batch without any), from
+    their rows with a weight other than 0, and are faded region by region where low-level FAPs drive the region (`player.regions`:
     ``masks`` (G, V), ``fap_region`` (68,), ``scale`` (68, 2)). Then the jaw: its opening and
     slides are the weighted sum of the targets' ``jaw_rows`` (R, 3) (the high-level ones faded
     with the lower face), and ``jaw`` (12,) = pivot, axis, forward, sideways moves the parts
@@ -138,7 +138,6 @@ def pose(
     values = values.reshape(flat.shape[0], 68)
     n = out.shape[1]
     n_parts = part_rows.shape[0]
-    scratch = np.zeros(flat.shape[1] if high.shape[0] == 0 else 0, np.float32)
     activity = np.zeros(masks.shape[0])
     maps = np.empty((n_parts, 3, 4))
     for f in range(flat.shape[0]):
@@ -151,17 +150,15 @@ def pose(
             _region_activity(values[f], fap_region, scale, activity)
             fade = 1.0 - activity[0]
             # where low-level FAPs drive every region fully, no high-level move is kept
-            silenced = True
+            kept = False
             for g in range(activity.shape[0]):
                 if activity[g] < 1.0:
-                    silenced = False
-            if silenced:
-                pass
-            elif high.shape[0] == 0:
-                scratch[:] = 0.0
+                    kept = True
+            if kept and high.shape[0] == 0:  # one frame: its few visemes and expressions
+                scratch = np.zeros(flat.shape[1], np.float32)
                 _add_rows(scratch, weights[f], rows, first_high)
                 _add_faded(flat[f], scratch, masks, activity, n)
-            else:
+            elif kept:
                 _add_faded(flat[f], high[f], masks, activity, n)
         amounts = np.zeros(3)
         for r in range(rows.shape[0]):
