@@ -2,7 +2,8 @@
 
 The standard's tables (`FAPS`, `FDPS`, `FAPU_DEFINITIONS`, `VISEMES`, `EXPRESSIONS`), the text
 .fap decoder for every real-world variant (`read`, `iter_frames`, `validate`), the encoder
-(`write`) and `FapStream`, the decoded stream as numpy arrays. Knows nothing of meshes.
+(`write`) and `FapStream`, the decoded stream as numpy arrays; `say` makes a stream (and its
+sound) from text (`fapstream.speech`). Knows nothing of meshes.
 """
 
 from fapstream.errors import FapFormatError, FapFormatWarning, Problem
@@ -54,5 +55,15 @@ __all__ = [
     "iter_frames",
     "read",
     "validate",
+    "say",
     "write",
 ]
+
+
+def __getattr__(name: str):
+    # Speech from text loads its engine only when asked for.
+    if name in ("say", "Speech", "SpeechError"):
+        from fapstream import speech
+
+        return getattr(speech, name)
+    raise AttributeError(f"module 'fapstream' has no attribute {name!r}")

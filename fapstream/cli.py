@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+import sys
 import warnings
+from pathlib import Path
 
 import click
 import numpy as np
@@ -21,11 +24,11 @@ _v20_option = click.option(
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(fapstream.__version__, prog_name="fapstream")
 def main() -> None:
-    """Inspect, validate and convert MPEG-4 FAP streams (.fap text files).
+    """Inspect, validate, convert and make MPEG-4 FAP streams (.fap text files).
 
     Every variant of the text format seen in real files is read (comments, CRLF, 69-flag masks,
     one-value FAP 1/FAP 2, no header, version 2.0, frame numbers from 1, ...); `convert` writes the
-    standard form.
+    standard form; `say` makes a stream (and its sound) from text.
     """
 
 
@@ -130,6 +133,165 @@ def convert(source: str, target: str, v20_scaling: bool) -> None:
     except OSError as error:
         raise click.ClickException(f"{target}: {error.strerror}") from None
     click.echo(f"wrote {target}: {len(stream)} frames, standard form")
+
+
+def speech_options(command):
+    """--voice, --rate, --liveliness and --seed: how `say` speaks (shared with ``afmplay --say``)."""
+    from fapstream.speech import DEFAULT_RATE, DEFAULT_VOICE, RATES
+
+    options = (
+        click.option(
+            "--voice",
+            default=DEFAULT_VOICE,
+            show_default=True,
+            help="An espeak-ng voice: a language such as en-us, en, de, fr, es "
+            "(`fapstream say --list-voices` lists them).",
+        ),
+        click.option(
+            "--rate",
+            type=click.IntRange(*RATES),
+            default=DEFAULT_RATE,
+            show_default=True,
+            metavar="WPM",
+            help=f"Speaking rate, words per minute ({RATES[0]}..{RATES[1]}).",
+        ),
+        click.option(
+            "--liveliness/--no-liveliness",
+            default=False,
+            help="Also blink, move the head slightly and lift the brows on some stressed "
+            "syllables.",
+        ),
+        click.option(
+            "--seed",
+            type=int,
+            default=0,
+            show_default=True,
+            help="Seed of the liveliness: the same seed gives the same blinks and motion.",
+        ),
+    )
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def read_text(text: str) -> str:
+    """TEXT as given, or standard input for ``-``."""
+    return sys.stdin.read() if text == "-" else text
+
+
+def check_writable(path: Path) -> None:
+    """A ClickException now, before any work, if ``path`` cannot be written."""
+    folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise click.ClickException(f"{path}: is a folder")
+    if not folder.is_dir():
+        raise click.ClickException(f"{path}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise click.ClickException(f"{path}: cannot write into {folder} (permission denied)")
+
+
+@main.command(
+    epilog="""\b
+Examples:
+  fapstream say "Hello, how are you?" -o hello.fap --wav hello.wav
+  fapstream say "Guten Tag" --voice de -o tag.fap --wav tag.wav --liveliness
+  fapstream say - -o story.fap --wav story.wav < story.txt
+  afmplay face.afm --say "Hello, how are you?" -o hello.mp4
+"""
+)
+@click.argument("text", required=False)
+@click.option(
+    "-o",
+    "--output",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="The .fap stream to write.",
+)
+@click.option(
+    "--wav",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Also write the sound (16-bit mono WAV); both files appear, or neither.",
+)
+@speech_options
+@click.option(
+    "--fps",
+    type=click.FloatRange(min=0, min_open=True, max=240),
+    default=25.0,
+    show_default=True,
+    help="Frames per second of the stream.",
+)
+@click.option("--list-voices", is_flag=True, help="List espeak-ng's voices and exit.")
+@click.option("-q", "--quiet", is_flag=True, help="No summary.")
+def say(
+    text: str | None,
+    output: Path | None,
+    wav: Path | None,
+    voice: str,
+    rate: int,
+    liveliness: bool,
+    seed: int,
+    fps: float,
+    list_voices: bool,
+    quiet: bool,
+) -> None:
+    """Speak TEXT (or standard input for -): a FAP stream of its mouth, and its sound.
+
+    espeak-ng speaks the text and reports each phoneme with its time in the sound. Each phoneme
+    becomes its viseme (FAP 1) and the jaw, lip and tongue FAPs of its mouth shape, blended with
+    its neighbours by dominance functions (Cohen and Massaro): rounding spreads ahead of a
+    rounded vowel, bilabials always close. The stream lasts as long as the sound, to the frame.
+    """
+    from fapstream.speech import SpeechError, voices
+    from fapstream.speech import say as speak
+
+    if list_voices:
+        try:
+            for v in voices():
+                click.echo(f"{v.language:<24} {v.name}")
+        except SpeechError as error:
+            raise click.ClickException(str(error)) from None
+        return
+    if text is None:
+        raise click.UsageError("give the TEXT to say (or - to read it from standard input)")
+    if output is None:
+        raise click.UsageError("give -o OUTPUT.fap")
+    for path in (output, wav):
+        if path is not None:
+            check_writable(path)
+    try:
+        speech = speak(
+            read_text(text), voice=voice, rate=rate, fps=fps, liveliness=liveliness, seed=seed
+        )
+        speech.write(output, wav)
+    except SpeechError as error:
+        raise click.ClickException(str(error)) from None
+    except OSError as error:
+        where = error.filename or output
+        raise click.ClickException(f"{where}: {error.strerror or error}") from None
+    if quiet:
+        return
+    report_speech(speech, output, wav)
+
+
+def report_speech(speech, output: Path | None, wav: Path | None) -> None:
+    """The summary line of a `say`, and a note on phonemes the viseme table lacked."""
+    stream = speech.stream
+    used = sorted({int(v) for v in stream.viseme[:, :2].ravel()} - {0})
+    names = " ".join(fapstream.VISEMES[v].name for v in used)
+    written = [f"{output} ({len(stream)} frames at {stream.fps:g} fps, visemes {names})"]
+    if wav is not None:
+        written.append(f"{wav} ({speech.duration:.3f} s, {speech.sample_rate} Hz)")
+    click.echo(f"wrote {' and '.join(written)}: {speech.engine}, voice {speech.voice}", err=True)
+    note_unknown(speech)
+
+
+def note_unknown(speech) -> None:
+    """A note naming the phonemes the viseme table lacked (they were given the nearest shape)."""
+    if speech.unknown:
+        click.echo(
+            "note: phonemes not in the viseme table, given the nearest shape: "
+            + " ".join(speech.unknown),
+            err=True,
+        )
 
 
 if __name__ == "__main__":

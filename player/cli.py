@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import tempfile
 import time
 import warnings
 from concurrent.futures import ThreadPoolExecutor
@@ -16,6 +17,7 @@ from pathlib import Path
 
 import click
 
+from fapstream.cli import note_unknown, read_text, speech_options
 from player.cameras import Camera, parse_camera
 from player.render import ANTI_ALIASING, RenderOptions
 from player.video import DEFAULT_PRESET, DEFAULT_QUALITY, PRESETS
@@ -174,7 +176,20 @@ libgl1-mesa-dri (or libosmesa6).
     epilog=HELP_EPILOG,
 )
 @click.argument("face", type=click.Path(dir_okay=False, path_type=Path), metavar="FACE.afm")
-@click.argument("stream", type=click.Path(dir_okay=False, path_type=Path), metavar="STREAM.fap")
+@click.argument(
+    "stream",
+    type=click.Path(dir_okay=False, path_type=Path),
+    metavar="[STREAM.fap]",
+    required=False,
+)
+@click.option(
+    "--say",
+    "text",
+    metavar="TEXT",
+    help="Instead of STREAM.fap, speak TEXT (- reads standard input): the stream and its sound "
+    "are made by `fapstream say` and played together.",
+)
+@speech_options
 @click.option(
     "-o",
     "--output",
@@ -255,7 +270,12 @@ libgl1-mesa-dri (or libosmesa6).
 @click.version_option(package_name="afmplay", prog_name="afmplay")
 def main(
     face: Path,
-    stream: Path,
+    stream: Path | None,
+    text: str | None,
+    voice: str,
+    rate: int,
+    liveliness: bool,
+    seed: int,
     output: Path | None,
     audio: Path | None,
     size: tuple[int, int],
@@ -270,15 +290,19 @@ def main(
     frames_dir: Path | None,
     quiet: bool,
 ) -> None:
-    """Play STREAM.fap (MPEG-4 facial animation parameters) on FACE.afm into a video.
+    """Play STREAM.fap (MPEG-4 facial animation parameters) on FACE.afm into a video, or make
+    FACE.afm say a text with --say.
 
     The output appears only when complete: an error or Ctrl-C leaves no partial file.
     """
-    from player import backend as backends
     from player.video import UnsupportedFormatError, output_format
 
     if output is None and frames_dir is None:
         raise click.UsageError("give -o OUTPUT (.mp4 or .gif), --frames-dir DIR, or both")
+    if (stream is None) == (text is None):
+        raise click.UsageError("give either STREAM.fap or --say TEXT")
+    if text is not None and audio is not None:
+        raise click.UsageError("--say makes its own sound: leave out --audio")
     kind = None
     if output is not None:
         try:
@@ -290,16 +314,71 @@ def main(
             raise click.ClickException("--audio needs an MP4 output (-o NAME.mp4)")
         existing_file(audio, "audio")
     existing_file(face, "face model")
-    existing_file(stream, "FAP stream")
+    if stream is not None:
+        existing_file(stream, "FAP stream")
     for target in (output, frames_dir):
         if target is not None:
             writable_folder(target)
+
+    with tempfile.TemporaryDirectory(prefix="afmplay-") as scratch:
+        _run(
+            face,
+            stream,
+            text,
+            (voice, rate, liveliness, seed),
+            Path(scratch),
+            kind,
+            output=output,
+            audio=audio,
+            frames_dir=frames_dir,
+            fps=fps,
+            start=start,
+            end=end,
+            looks=RenderOptions(
+                size=size, camera=camera, background=background, anti_aliasing=anti_aliasing
+            ),
+            quality=quality,
+            preset=preset,
+            quiet=quiet,
+        )
+
+
+def _run(
+    face: Path,
+    stream: Path | None,
+    text: str | None,
+    speaking: tuple[str, int, bool, int],
+    scratch: Path,
+    kind: str | None,
+    *,
+    output: Path | None,
+    audio: Path | None,
+    frames_dir: Path | None,
+    fps: float | None,
+    start: float,
+    end: float | None,
+    looks: RenderOptions,
+    quality: int,
+    preset: str,
+    quiet: bool,
+) -> None:
+    """Load (or speak), then render: the body of `main`, with a scratch folder for the sound."""
+    from player import backend as backends
 
     # Probing OpenGL takes a subprocess and about half a second: do it while the files load
     # and VTK is imported.
     with ThreadPoolExecutor(max_workers=1) as pool:
         probing = pool.submit(backends.find_backend)
-        fap_stream = load_stream(stream, quiet)
+        if text is None:
+            fap_stream = load_stream(stream, quiet)
+        else:
+            speech = speak(read_text(text), *speaking, quiet=quiet)
+            fap_stream = speech.stream
+            if kind == "mp4":
+                audio = scratch / "speech.wav"
+                speech.write_wav(audio)
+            elif not quiet:
+                click.echo("note: a GIF has no sound; the speech's sound is left out", err=True)
         model = load_model(face)
         from player.render import preload
 
@@ -315,9 +394,7 @@ def main(
     first, stop, duration = frame_range(animator, start, end)
     if kind == "gif" and animator.fps > 50 and not quiet:
         click.echo("note: browsers play GIFs faster than 50 fps too slowly; try --fps 25", err=True)
-    looks = RenderOptions(
-        size=size, camera=camera, background=background, anti_aliasing=anti_aliasing
-    )
+    size = looks.size
     started = time.perf_counter()
     written = render_video(
         animator,
@@ -334,12 +411,33 @@ def main(
     if not quiet:
         elapsed = time.perf_counter() - started
         where = " and ".join(str(p) for p in (output, frames_dir) if p is not None)
-        sound = f", audio from {audio}" if audio is not None else ""
+        if text is not None:
+            sound = ", with its speech" if kind == "mp4" else ""
+        else:
+            sound = f", audio from {audio}" if audio is not None else ""
         click.echo(
             f"wrote {where}: {written} frames {size[0]}x{size[1]} at {animator.fps:g} fps, "
             f"{duration:.2f} s{sound}; {elapsed:.1f} s ({written / elapsed:.1f} fps, {found})",
             err=True,
         )
+
+
+def speak(text: str, voice: str, rate: int, liveliness: bool, seed: int, *, quiet: bool):
+    """`fapstream.say`, its errors as one-line messages, its summary unless ``quiet``."""
+    from fapstream.speech import SpeechError, say
+
+    try:
+        speech = say(text, voice=voice, rate=rate, liveliness=liveliness, seed=seed)
+    except SpeechError as error:
+        raise click.ClickException(str(error)) from None
+    if not quiet:
+        click.echo(
+            f"said {speech.duration:.2f} s ({speech.engine}, voice {speech.voice}): "
+            f"{len(speech.stream)} frames",
+            err=True,
+        )
+        note_unknown(speech)
+    return speech
 
 
 def render_video(

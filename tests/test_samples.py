@@ -1,7 +1,7 @@
 """The committed sample streams: standard form, in range, and true to the speech they go with.
 
 speech.events.tsv is espeak-ng's own record of the phonemes it spoke (made with speech.wav in one
-synthesis run, see samples/tts.py); the checks below tie speech.fap and speech.wav to it.
+synthesis run by `fapstream.say`); the checks below tie speech.fap and speech.wav to it.
 """
 
 from __future__ import annotations
@@ -42,10 +42,10 @@ def audio() -> tuple[np.ndarray, int]:
 
 @pytest.fixture(scope="module")
 def phonemes() -> list[tuple[str, int, int]]:
-    """(symbol, ms, sample) of every phoneme event, in order."""
+    """(symbol without its stress mark, ms, sample) of every phoneme event, in order."""
     lines = (SAMPLES / "speech.events.tsv").read_text().splitlines()
     rows = [line.split("\t") for line in lines if line.startswith("phoneme\t")]
-    return [(row[3], int(row[1]), int(row[2])) for row in rows]
+    return [(row[3].lstrip("',%="), int(row[1]), int(row[2])) for row in rows]
 
 
 @pytest.mark.parametrize("name", ["speech.fap", "expressions.fap"])
@@ -113,19 +113,28 @@ def test_phoneme_timing_is_the_synthesizers(phonemes, audio):
 
 
 def test_visemes_follow_the_phoneme_events(speech, phonemes):
-    """Each lip closure espeak-ng spoke shows as a full PP frame inside (or at) its interval."""
+    """Each lip closure espeak-ng spoke shows as a frame where PP dominates, inside (or at) its
+    interval; silence dominates the middle of every pause between sentences."""
     times = np.arange(len(speech)) / speech.fps
     ends = [ms for _, ms, _ in phonemes[1:]] + [1000 * speech.duration]
-    full_pp = (speech.viseme[:, 0] == 1) & (speech.viseme[:, 1] == 1)
+    full_pp = (speech.viseme[:, 0] == 1) & (speech.viseme[:, 2] >= 56)
     closures = [(ms, end) for (sym, ms, _), end in zip(phonemes, ends, strict=True) if sym == "m"]
     assert closures
     for start, end in closures:
         near = (times * 1000 >= start - 20) & (times * 1000 <= end + 20)
         assert full_pp[near].any(), f"no closed lips for the m at {start} ms"
-    pauses = [(ms, end) for (sym, ms, _), end in zip(phonemes, ends, strict=True) if sym == "_:"]
+    # A comma's short pause may keep the mouth in motion; a sentence's rests it.
+    pauses = [
+        (ms, end)
+        for (sym, ms, _), end in zip(phonemes, ends, strict=True)
+        if sym == "_:" and end - ms >= 250
+    ]
+    assert pauses
     for start, end in pauses:
-        inside = (times * 1000 > start + 80) & (times * 1000 < end - 80)
-        assert (speech.viseme[inside, :2] == 0).all(), f"mouth shape during the pause at {start}"
+        third = (end - start) / 3
+        inside = (times * 1000 > start + third) & (times * 1000 < end - third)
+        resting = (speech.viseme[inside, 0] == 0) & (speech.viseme[inside, 2] >= 56)
+        assert resting.all(), f"mouth shape during the pause at {start}"
 
 
 def test_expressions_cover_the_six_in_turn(expressions):

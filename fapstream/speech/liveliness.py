@@ -1,6 +1,7 @@
-"""What keeps a talking head from looking frozen: blinks (FAPs 19-22) and slight head motion (48-50).
+"""What keeps a talking head from looking frozen: blinks (FAPs 19-22), slight head motion (48-50),
+and the small lift of the brows and nod of the head that mark stressed words (31-36, 48).
 
-Both are random but reproducible: they take a `numpy.random.Generator` made from a fixed seed.
+All are random but reproducible: they take a `numpy.random.Generator` made from a fixed seed.
 """
 
 from __future__ import annotations
@@ -25,6 +26,16 @@ HEAD_SMOOTHING = 0.45
 #: Seconds over which head motion fades in at the start and out at the end (so a stream starts and
 #: ends on the neutral pose).
 HEAD_FADE = 0.5
+
+#: Share of the stressed syllables that get a beat (brows up, a slight nod): speakers mark some
+#: of their accents with the brows, not every one.
+ACCENT_SHARE = 0.35
+#: A beat's brow lift (ENS units; 80 is about 3 mm on a face of 39 mm ENS0) and nod (AU, down +).
+ACCENT_BROW = 80
+ACCENT_NOD = 1200
+#: A beat rises in this many seconds before the vowel's centre and falls over this many after.
+ACCENT_RISE = 0.12
+ACCENT_FALL = 0.35
 
 
 def blink_times(duration: float, rng: np.random.Generator, first: float = 0.8) -> list[float]:
@@ -86,4 +97,30 @@ def head_motion(n: int, fps: float, rng: np.random.Generator) -> dict[int, np.nd
         noise = noise[pad : pad + n] * fade
         peak = np.abs(noise).max()
         out[fap] = np.round(amplitude * noise / peak if peak else noise).astype(np.int32)
+    return out
+
+
+def accents(
+    n: int, fps: float, stressed: list[float], rng: np.random.Generator
+) -> dict[int, np.ndarray]:
+    """Brow lifts (FAPs 31-36) and nods (48, added to the head motion) on some stressed vowels.
+
+    ``stressed`` holds the centres (seconds) of the vowels espeak-ng gave primary stress; a
+    share `ACCENT_SHARE` of them, chosen by ``rng``, get a beat that peaks at the vowel.
+    """
+    t = np.arange(n) / fps
+    beat = np.zeros(n)
+    for centre in stressed:
+        if rng.uniform() >= ACCENT_SHARE:
+            continue
+        strength = rng.uniform(0.6, 1.0)
+        rise = np.clip((t - (centre - ACCENT_RISE)) / ACCENT_RISE, 0, 1)
+        fall = np.clip((t - centre) / ACCENT_FALL, 0, 1)
+        shape = np.where(
+            t <= centre, np.sin(0.5 * np.pi * rise) ** 2, np.cos(0.5 * np.pi * fall) ** 2
+        )
+        beat = np.maximum(beat, strength * shape)
+    brows = np.round(ACCENT_BROW * beat).astype(np.int32)
+    out = {fap: brows for fap in range(31, 37)}
+    out[48] = np.round(ACCENT_NOD * beat).astype(np.int32)
     return out
