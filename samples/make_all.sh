@@ -3,15 +3,15 @@
 #
 #     samples/make_all.sh
 #
-# Needs afmplay installed (pip install .) and, for the speech sample only, espeak-ng
-# (apt-get install espeak-ng). Every step is deterministic: running it again gives the same files.
+# Needs afmplay installed (pip install .; its espeakng-loader dependency brings the speech engine).
+# Every step is deterministic: running it again gives the same files.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 # The procedural head: samples/head.obj (parts with vertex colours) + samples/head.fdp (84 points).
 afm head -o samples/head.obj --vertices 2000
 
-# The streams: speech.wav + speech.fap + speech.events.tsv (espeak-ng), expressions.fap.
+# The streams: speech.wav + speech.fap + speech.events.tsv (fapstream.say), expressions.fap.
 python samples/make_streams.py
 
 # The small hand-made stream of the README's first command.

@@ -138,11 +138,8 @@ def test_lips_are_closed_where_rhubarb_shows_a_closed_mouth(face, tmp_path):
     )
     cues = [line.split("\t") for line in result.stdout.splitlines() if line.strip()]
     starts = [float(t) for t, _ in cues]
-    closed = [  # Rhubarb's shape A: lips closed (p, b, m)
-        (start, end)
-        for (start, (_, shape)), end in zip(zip(starts, cues, strict=True), starts[1:], strict=False)
-        if shape == "A"
-    ]
+    # Each cue lasts until the next starts; shape A is Rhubarb's closed mouth (p, b, m).
+    closed = [(starts[i], starts[i + 1]) for i, (_, shape) in enumerate(cues[:-1]) if shape == "A"]
     assert closed, "Rhubarb found no closed mouth"
     times, gap = lip_gap(face, speech.stream)
     for start, end in closed:
