@@ -174,7 +174,10 @@ def _find_engine() -> _Engine:
 
 
 def _open(path: str) -> ctypes.CDLL:
-    lib = ctypes.CDLL(path)
+    try:
+        lib = ctypes.CDLL(path)
+    except OSError as error:
+        raise SpeechError(f"espeak-ng could not be loaded: {error}") from None
     lib.espeak_Initialize.argtypes = [c_int, c_int, c_char_p, c_int]
     lib.espeak_Initialize.restype = c_int
     lib.espeak_Info.argtypes = [c_void_p]
