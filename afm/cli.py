@@ -30,6 +30,10 @@ LAZY_COMMANDS = {
         "Check that every frame a model plays of FAP streams is a plausible face.",
     ),
     "head": ("afm.head.cli:command", "Generate the procedural human head (OBJ + FDP)."),
+    "export": (
+        "player.export_command:command",
+        "Export a face model (and a stream played on it) to glTF 2.0 (.glb).",
+    ),
     "anatomy": (
         "player.anatomy_picture:command",
         "Picture the anatomical model (skin layers, muscles, jaw) of a mesh.",

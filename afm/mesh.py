@@ -1,4 +1,5 @@
-"""Mesh import and export: OBJ (objects and groups become parts) and every format meshio reads.
+"""Mesh import and export: OBJ (objects and groups become parts), glTF (mesh nodes become parts)
+and every format meshio reads.
 
 >>> mesh = afm.read_mesh("head.obj")            # doctest: +SKIP
 >>> mesh.parts["skin"], mesh.components          # doctest: +SKIP
@@ -55,8 +56,9 @@ class ImportedMesh:
 def read_mesh(path: str | os.PathLike, *, tolerance: float | None = None) -> ImportedMesh:
     """Read a mesh file into parts.
 
-    OBJ is read by the project (each ``o``/``g`` section is a part); other formats go through meshio
-    (PLY, STL, OFF, VTK, VTU, ...) and give one part named after the file. Raises `MeshError` for a
+    OBJ is read by the project (each ``o``/``g`` section is a part), glTF too (.glb, .gltf: each
+    mesh node is a part, node transforms applied; `afm.gltf_read`); other formats go through
+    meshio (PLY, STL, OFF, VTK, VTU, ...) and give one part named after the file. Raises `MeshError` for a
     file that cannot be read, an empty mesh, NaN or infinite coordinates, or a face that names a
     vertex that does not exist.
     """
@@ -68,6 +70,10 @@ def read_mesh(path: str | os.PathLike, *, tolerance: float | None = None) -> Imp
         raise MeshError(f"cannot read: {error.strerror}", name) from None
     if path.suffix.lower() == ".obj":
         parts, file_index, notes = _parts_from_obj(_read_obj_bytes(data, name), name)
+    elif path.suffix.lower() in (".glb", ".gltf"):
+        from afm.gltf_read import read_gltf_parts
+
+        parts, file_index, notes = read_gltf_parts(path, name)
     else:
         parts, file_index, notes = _parts_from_meshio(path, name)
     if not parts or all(len(p.triangles) == 0 for p in parts):
