@@ -167,7 +167,4 @@ def test_three_js_draws_the_frame_afmplay_draws(exported, tmp_path):
     a, b = _silhouette(ours), _silhouette(theirs)
     assert a.sum() > 0.1 * a.size  # the face is there
     iou = (a & b).sum() / (a | b).sum()
-    np.save("/tmp/work/sil.npy", np.stack([ours, theirs])) if os.environ.get(
-        "KEEP_SILHOUETTES"
-    ) else None
     assert iou >= 0.97, f"silhouette IoU {iou:.3f}"
