@@ -264,10 +264,12 @@ def export_glb(
     nodes: list[dict] = []
     part_node: dict[str, int] = {}
     mesh_targets: dict[str, list[_Target]] = {}
+    origins = _origins(model)
     for part in model.parts.values():
         triangles = part.triangles
+        local = (part.vertices - origins[part.name]).astype(np.float32)
         attributes = {
-            "POSITION": builder.accessor(part.vertices, target=ARRAY_BUFFER, bounds=True),
+            "POSITION": builder.accessor(local, target=ARRAY_BUFFER, bounds=True),
             "NORMAL": builder.accessor(_normals(part.vertices, triangles), target=ARRAY_BUFFER),
         }
         if part.uvs is not None:
@@ -297,16 +299,19 @@ def export_glb(
             mesh["extras"] = {"targetNames": [t.name for t in moving]}
         meshes.append(mesh)
         mesh_targets[part.name] = moving
-        nodes.append({"name": part.name, "mesh": len(meshes) - 1})
+        node = {"name": part.name, "mesh": len(meshes) - 1}
+        _place(node, origins[part.name] - origins[_parent_of(model, part.name)])
+        nodes.append(node)
         part_node[part.name] = len(nodes) - 1
 
     jaw_parts = list(model.jaw.parts) if model.jaw is not None else []
     head_children = [part_node[p] for p in model.parts if p not in jaw_parts]
     if jaw_parts:
-        nodes.append({"name": "jaw", "children": [part_node[p] for p in jaw_parts]})
+        jaw = {"name": "jaw", "children": [part_node[p] for p in jaw_parts]}
+        nodes.append(_place(jaw, origins["jaw"] - origins["head"]))
         jaw_node = len(nodes) - 1
         head_children.append(jaw_node)
-    nodes.append({"name": "head", "children": head_children})
+    nodes.append(_place({"name": "head", "children": head_children}, origins["head"]))
     head_node = len(nodes) - 1
     nodes.append({"name": "face", "children": [head_node], "scale": [scale] * 3})
     root = len(nodes) - 1
@@ -329,7 +334,7 @@ def export_glb(
         animator = Animator(rig, stream, fps=fps)
         frames = len(animator)
         if frames:
-            layout = _Layout(targets, mesh_targets, part_node, jaw_parts, head_node)
+            layout = _Layout(targets, mesh_targets, part_node, jaw_parts, head_node, origins)
             if jaw_parts:
                 layout.jaw_node = jaw_node
             document["animations"] = [_animation(rig, animator, layout, builder)]
@@ -366,6 +371,7 @@ class _Layout:
     part_node: dict[str, int]
     jaw_parts: list[str]
     head_node: int
+    origins: dict[str, np.ndarray]
     jaw_node: int = -1
 
 
@@ -396,26 +402,57 @@ def _animation(rig: Rig, animator: Animator, layout: _Layout, builder: Builder) 
             columns.append(w)
         channel(layout.part_node[part], "weights", np.stack(columns, axis=1).reshape(-1))
 
-    def motion(node: int, maps: np.ndarray) -> None:
-        """Translation and rotation channels for a node whose (N, 3, 4) local maps move."""
+    origins = layout.origins
+
+    def motion(node: int, maps: np.ndarray, origin: np.ndarray, parent: np.ndarray) -> None:
+        """Translation and rotation channels for a node whose (N, 3, 4) maps, relative to its
+        parent's and in model space, move: the node sits at ``origin`` (its parent at
+        ``parent``), so it turns about it, and its translation is R origin + t - parent."""
         still = np.allclose(maps[:, :, :3], np.eye(3), atol=1e-9) and np.allclose(
             maps[:, :, 3], 0.0, atol=1e-9
         )
         if still:
             return
-        channel(node, "translation", maps[:, :, 3])
-        channel(node, "rotation", _quaternions(maps[:, :, :3]))
+        rotation = maps[:, :, :3]
+        channel(node, "translation", rotation @ origin + maps[:, :, 3] - parent)
+        channel(node, "rotation", _quaternions(rotation))
 
-    motion(layout.head_node, head_maps)
+    zero = np.zeros(3)
+    motion(layout.head_node, head_maps, origins["head"], zero)
     if layout.jaw_node >= 0:
-        motion(layout.jaw_node, jaw_maps)
+        motion(layout.jaw_node, jaw_maps, origins["jaw"], origins["head"])
     inverse_jaw = _inverse(jaw_maps)
     for p, name in enumerate(rig.part_names):
         local = part_maps[:, p]
+        parent = origins["head"]
         if name in layout.jaw_parts:
             local = _compose(inverse_jaw, local)  # under the jaw node: what is left after it
-        motion(layout.part_node[name], local)
+            parent = origins["jaw"]
+        motion(layout.part_node[name], local, origins[name], parent)
     return {"name": animator.stream.name or "stream", "samplers": samplers, "channels": channels}
+
+
+def _origins(model: AnimatableFaceModel) -> dict[str, np.ndarray]:
+    """Where each node sits at rest (model space): the head at its pivot, the jaw at its joint,
+    an eyeball at the centre it turns about; other parts where their parent sits. So a user
+    who turns a node in Blender turns it about the joint it has in the face."""
+    head = np.zeros(3) if model.head_pivot is None else np.asarray(model.head_pivot, np.float64)
+    out = {"head": head, "jaw": np.asarray(model.jaw.pivot) if model.jaw is not None else head}
+    for name in model.parts:
+        turns = [c for c in model.rigid if c.part == name and c.kind == "rotate"]
+        out[name] = np.asarray(turns[0].pivot) if turns else out[_parent_of(model, name)]
+    return out
+
+
+def _parent_of(model: AnimatableFaceModel, part: str) -> str:
+    return "jaw" if model.jaw is not None and part in model.jaw.parts else "head"
+
+
+def _place(node: dict, offset: np.ndarray) -> dict:
+    """``node`` translated by ``offset`` from its parent (nothing written for none)."""
+    if np.any(offset != 0):
+        node["translation"] = [float(x) for x in offset]
+    return node
 
 
 def _frame_arrays(values, viseme, expression):

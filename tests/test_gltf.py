@@ -22,7 +22,7 @@ from gltfscene import Scene
 import afm
 import fapstream
 from afm.cli import main as afm_main
-from afm.glb import Document, unpack
+from afm.glb import unpack
 from player import Animator, Rig
 from player.gltf_export import export_glb
 
@@ -141,9 +141,10 @@ def test_each_target_comes_back(sample, exported):
     assert "expression_joy" in names
 
 
-def test_rigid_parts_are_nodes_under_the_head(exported):
-    _, animated, _ = exported
-    document = Document.read(animated).json
+def test_rigid_parts_are_nodes_under_the_head(sample, exported):
+    _, animated, summary = exported
+    scene = Scene(animated)
+    document = scene.doc.json
     nodes = {n["name"]: n for n in document["nodes"]}
     index = {n["name"]: i for i, n in enumerate(document["nodes"])}
     assert set(nodes["jaw"]["children"]) == {index["teeth_lower"], index["tongue"]}
@@ -155,6 +156,12 @@ def test_rigid_parts_are_nodes_under_the_head(exported):
         for c in document["animations"][0]["channels"]
     }
     assert {("skin", "weights"), ("head", "rotation"), ("jaw", "rotation")} <= moved
+    # each node sits, at rest, on the joint it turns about (so a user turns it there)
+    eye_centre = next(c.pivot for c in sample.rigid if c.part == "eye_l" and c.kind == "rotate")
+    joints = {"head": sample.head_pivot, "jaw": sample.jaw.pivot, "eye_l": eye_centre}
+    for name, joint in joints.items():
+        where = scene.world(index[name], {})[:3, 3]
+        assert np.allclose(where, np.asarray(joint) * summary.scale, atol=1e-9), name
 
 
 def test_short_names(sample, tmp_path):
