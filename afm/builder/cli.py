@@ -49,9 +49,16 @@ from fapstream._atomic import atomic_output
     help="Worker processes building targets side by side (default: the CPUs, up to 4; each "
     "holds its own copy of the model). The result is the same for any number.",
 )
+@click.option(
+    "--lattice",
+    type=click.IntRange(min=0),
+    metavar="N",
+    help="Simulate on a simplified copy of the skin of about N vertices and carry the targets "
+    "to the full skin [default: 1200, for skins over 1500 vertices]; 0: simulate the skin itself.",
+)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def command(
-    mesh, fdp_file, output, parts, report, allow_missing, faps, low_level_only, jobs, quiet
+    mesh, fdp_file, output, parts, report, allow_missing, faps, low_level_only, jobs, lattice, quiet
 ) -> None:
     """Build an Animatable Face Model from MESH and its MPEG-4 feature points FDPFILE.
 
@@ -87,6 +94,7 @@ def command(
             high_level=not low_level_only,
             progress=progress,
             jobs=jobs,
+            lattice=lattice,
         )
     afm.save(model, output)
     if report:

@@ -26,6 +26,7 @@ import numpy as np
 import fapstream
 from afm.builder.anatomy import Anatomy
 from afm.builder.inputs import BuildInputs
+from afm.builder.lattice import DEFAULT_SIZE, Lattice, simplify_inputs
 from afm.builder.mapping import (
     CANNOT,
     EXPRESSIONS,
@@ -124,6 +125,8 @@ class BuildReport:
     tb: float = 0.0
     tafm: float = 0.0
     vertices: int = 0
+    #: skin vertices of the lattice the simulation ran on (= `vertices` when it ran on the skin)
+    lattice: int = 0
     notes: list[str] = field(default_factory=list)
 
     def work(self) -> tuple[int, int]:
@@ -137,6 +140,7 @@ class BuildReport:
         equilibria, newton_steps = self.work()
         return {
             "vertices": self.vertices,
+            "lattice": self.lattice,
             "tb_seconds": round(self.tb, 3),
             "tafm_seconds": round(self.tafm, 3),
             "equilibria": equilibria,
@@ -157,8 +161,14 @@ class Synthesizer:
         anatomy: Anatomy,
         broken_triangles: np.ndarray | None = None,
         mouth: list[Part] | None = None,
+        lattice: Lattice | None = None,
+        full_skin: Part | None = None,
     ) -> None:
         self.anatomy = anatomy
+        # Simulating on a lattice, the teeth are checked against the full skin the target will
+        # be carried to: the lattice's coarser lips can cut a tooth the real ones clear.
+        self.lattice = lattice
+        self.full_skin = full_skin
         # Triangles folded or degenerate at rest: the inversion check passes over them.
         self.broken_triangles = (
             np.zeros(0, np.int64) if broken_triangles is None else broken_triangles
@@ -167,9 +177,8 @@ class Synthesizer:
         # touch): a target may not make them cross it anywhere else.
         self.riders = [p for p in mouth or [] if p.role in ("teeth_lower", "tongue")]
         self.mouth = list(mouth or [])
-        self._rest_crossings = {
-            p.name: self._crossings(p, p.vertices, anatomy.skin.vertices) for p in self.mouth
-        }
+        rest = anatomy.skin.vertices.astype(np.float64)
+        self._rest_crossings = {p.name: self._crossings(p, p.vertices, rest) for p in self.mouth}
         self._responses: dict[str, np.ndarray] = {}
         self.equilibria = 0  # solves so far, and their Newton steps
         self.newton_steps = 0
@@ -192,8 +201,13 @@ class Synthesizer:
         return self.anatomy.jaw.amounts(self.pose(jaw))
 
     def _crossings(self, part: Part, points: np.ndarray, skin: np.ndarray) -> set[tuple[int, int]]:
-        """(part triangle, skin triangle) pairs that cross, for ``part`` at ``points``."""
+        """(part triangle, skin triangle) pairs that cross, for ``part`` at ``points`` and the
+        simulated skin at ``skin`` (the full skin it carries to, on a lattice)."""
         triangles = self.anatomy.skin.triangles
+        if self.lattice is not None:
+            rest = self.lattice.rest
+            skin = self.full_skin.vertices + self.lattice.embedding.carry(rest, skin - rest)
+            triangles = self.full_skin.triangles
         pairs = crossing_pairs(points, part.triangles, skin, triangles)
         return {(int(a), int(b)) for a, b in pairs}
 
@@ -413,21 +427,34 @@ def synthesize(
     high_level: bool = True,
     progress: Callable[[str], None] | None = None,
     jobs: int | None = None,
+    lattice: int | None = None,
 ) -> tuple[AnimatableFaceModel, BuildReport]:
     """Build the AFM of ``inputs`` (see the module's docstring); ``faps`` limits the FAPs built,
     ``high_level=False`` leaves out visemes and expressions (for quick builds). ``jobs`` worker
     processes build the targets (`workers`; default: the CPUs, up to 4), with the same result
-    for any number of them; ``progress`` is called with each target's label as it is done."""
+    for any number of them; ``progress`` is called with each target's label as it is done.
+
+    The simulation runs on a lattice of about ``lattice`` skin vertices (default
+    `lattice.DEFAULT_SIZE`; 0: on the skin as it is), a simplified copy of the skin, and each
+    target is carried to the full skin by the lattice's embedding (`afm.builder.lattice`)."""
     jobs = default_jobs() if jobs is None else jobs
     say = progress or (lambda label: None)
     report = BuildReport(vertices=len(inputs.skin))
     start = time.perf_counter()
+    full = inputs
+    inputs, carrier = simplify_inputs(full, DEFAULT_SIZE if lattice is None else lattice)
+    report.lattice = len(inputs.skin)
+    if carrier is not None:
+        report.notes.append(
+            f"simulated on a lattice of {carrier.size} of the skin's {carrier.full_vertices} "
+            f"vertices (simplified and embedded in {carrier.seconds:.1f} s)"
+        )
     anatomy = inputs.anatomy(params, allow_missing=allow_missing)
     report.tb = anatomy.build_seconds
     report.notes += list(inputs.notes)
     for muscle, points in anatomy.skipped_muscles.items():
         report.notes.append(f"left out {muscle}: needs {', '.join(points)}")
-    synth = Synthesizer(anatomy, inputs.broken_triangles, inputs.mouth())
+    synth = Synthesizer(anatomy, inputs.broken_triangles, inputs.mouth(), carrier, full.skin)
     skin = inputs.skin
     fdps = inputs.fdps
     mw = anatomy.fapu.MW0
@@ -475,11 +502,17 @@ def synthesize(
             report.high_level.append(entry)
     visemes, expressions = targets["viseme"], targets["expression"]
     rigid, jaw, head_pivot = _rigid_parts(synth, inputs, report)
+    if carrier is not None:
+        fap_targets = {
+            n: [carrier.carry(k, threshold) for k in keys] for n, keys in fap_targets.items()
+        }
+        visemes = {n: carrier.carry(t, threshold) for n, t in visemes.items()}
+        expressions = {n: carrier.carry(t, threshold) for n, t in expressions.items()}
     report.tafm = time.perf_counter() - start - report.tb
 
     model = AnimatableFaceModel(
-        parts=list(inputs.parts.values()),
-        fdps=fdps,
+        parts=list(full.parts.values()),
+        fdps=full.fdps,
         fapu=anatomy.fapu,
         fap_targets=fap_targets,
         visemes=visemes,
@@ -497,6 +530,7 @@ def synthesize(
             "source": inputs.source,
             "source_sha256": inputs.sha256,
             "builder": anatomy.params.as_dict(),
+            "lattice": report.lattice,
             "tb_seconds": round(report.tb, 3),
             "tafm_seconds": round(report.tafm, 3),
         },
