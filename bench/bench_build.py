@@ -1,36 +1,50 @@
-"""The whole build, TB and TAFM, beside the paper's Table 4.
+"""The build's speed at any resolution, and what the lattice costs in accuracy.
 
-    python bench/bench_build.py [--vertices 500 900 2200]
+    python bench/bench_build.py [--only sample|scale|accuracy|paper] [--jobs N]
 
-Builds an AFM of the project's head at about 500, 900 and 2,200 skin vertices (the paper's kevin
-498 v, joakim 909 v and beta 2197 v) and prints TB (the anatomical model) and TAFM (every target)
-beside the paper's figures (AthlonXP 2.14 GHz), with the ratios, how many keys were built, and
-the work: the nonlinear solves and their Newton steps (the same on any machine, unlike times).
-The targets are built by as many worker processes as there are CPUs (up to 4; ``--jobs``), and
-the smallest head once more by one process, the workers' baseline in the same run. Last, each
-build's keys are solved once each from their final configurations (one process): what TAFM would
-be if a fit needed no more than one solve a key, the paper's way.
+- sample: `afm build` of samples/head.obj (2,000 skin vertices, keys up each FAP's range) as the
+  command runs it, on its lattice; target at most 60 s.
+- scale: the procedural head at 4,000 and at 60,000 skin vertices, each built on its lattice
+  (the same size for both: it follows the head's area in MW0, not its vertex count); target: the
+  big one in at most 1.5x the small one's time, no process over 3 GB.
+- accuracy: the procedural head at 17,000 vertices: a few keys built on the lattice and carried,
+  against the same keys simulated on the full skin (`--lattice 0`); target: they differ by at
+  most 5% of the key's largest displacement.
+- paper: per equilibrium, one solve of a key from rest (the paper's way: the muscles and jaw
+  known beforehand, here the sample build's) at 500, 900 and 2,200 lattice vertices, beside the
+  paper's Table 4 TAFM divided by its 88 targets (68 FAPs, 14 visemes, 6 expressions; AthlonXP
+  2.14 GHz).
+
+Times vary by 1.6x on these machines: the work (equilibria, Newton steps) is printed beside
+them, and every ratio is of two builds in the same run.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import resource
 import time
+from pathlib import Path
 
+import numpy as np
 from _common import print_table
 
-from afm.builder.inputs import BuildInputs
+from afm.builder.inputs import BuildInputs, load_inputs
 from afm.builder.synthesis import Synthesizer, synthesize
 from afm.builder.workers import default_jobs
 from afm.fapu import measure_fapu
 from afm.head import generate_head
 from afm.model import Part
 
-PAPER = {
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = {  # vertices: (name, paper vertices, TB s, TAFM s)
     500: ("kevin", 498, 1.200, 13.314),
     900: ("joakim", 909, 2.344, 32.376),
     2200: ("beta", 2197, 6.250, 40.250),
 }
+PAPER_TARGETS = 88
+ACCURACY_KEYS = (3, 5, 12, 31)  # open_jaw, raise_b_midlip, raise_l_cornerlip, raise_l_i_eyebrow
 
 
 def head_inputs(vertices: int) -> BuildInputs:
@@ -42,90 +56,134 @@ def head_inputs(vertices: int) -> BuildInputs:
     return BuildInputs(parts, dict(head.fdps), measure_fapu(points), f"head {vertices}", "bench")
 
 
-def one_solve_a_key(inputs: BuildInputs, report) -> tuple[float, int]:
-    """Seconds and Newton steps to solve every built key once, in one process, from rest, with
-    its muscles and jaw as the build found them (known beforehand, the paper's way: one solve a
-    FAP): the floor of any fit with this solver. The report leaves the fits' guide forces out,
-    so these solves do without them; the preparation shared by all targets (linearised
-    responses, dynamic sets) is not timed."""
-    synth = Synthesizer(inputs.anatomy())
-    synth.prepare()
-    seconds, steps = 0.0, 0
-    for key in report.keys:
-        if key.supported:
+def peak_memory_mb() -> tuple[float, float]:
+    """(this process, its largest child) peak resident memory so far, MB (Linux: KB units)."""
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    children = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return own, children
+
+
+def timed_build(inputs: BuildInputs, jobs: int, **options):
+    start = time.perf_counter()
+    model, report = synthesize(inputs, jobs=jobs, **options)
+    return model, report, time.perf_counter() - start
+
+
+def sample(jobs: int) -> None:
+    inputs = load_inputs(ROOT / "samples" / "head.obj", ROOT / "samples" / "head.fdp")
+    _, report, seconds = timed_build(inputs, jobs)
+    equilibria, steps = report.work()
+    keys = sum(k.supported for k in report.keys)
+    print_table(
+        "the sample head, as `afm build` builds it (target: at most 60 s)",
+        ("skin", "lattice", "seconds", "keys", "equilibria / Newton steps"),
+        [(report.vertices, report.lattice, f"{seconds:.1f}", keys, f"{equilibria} / {steps}")],
+    )
+
+
+def scale(jobs: int) -> None:
+    rows, times = [], {}
+    for vertices in (4000, 60000):
+        inputs = head_inputs(vertices)
+        _, report, seconds = timed_build(inputs, jobs)
+        times[vertices] = seconds
+        own, child = peak_memory_mb()
+        equilibria, steps = report.work()
+        rows.append(
+            (
+                vertices,
+                report.lattice,
+                f"{seconds:.1f}",
+                f"{seconds / times[4000]:.2f}",
+                f"{equilibria} / {steps}",
+                f"{own:.0f} / {child:.0f}",
+            )
+        )
+    print_table(
+        "the procedural head at 4,000 and 60,000 vertices (target: at most 1.5x, 3 GB a process)",
+        ("skin", "lattice", "seconds", "vs 4,000", "equilibria / steps", "peak MB main / worker"),
+        rows,
+    )
+
+
+def accuracy(jobs: int) -> None:
+    inputs = head_inputs(17000)
+    options = {"faps": list(ACCURACY_KEYS), "high_level": False}
+    lattice_model, lattice_report, lattice_seconds = timed_build(inputs, jobs, **options)
+    full_model, full_report, full_seconds = timed_build(inputs, jobs, lattice=0, **options)
+    n = len(inputs.skin)
+    rows = []
+    for number in ACCURACY_KEYS:
+        carried = {k.reference: k for k in lattice_model.fap_targets.get(number, [])}
+        for key in full_model.fap_targets.get(number, []):
+            # keys of the same reference value, the first of each direction (the FAP's own)
+            match = carried.get(key.reference)
+            if match is None:
+                continue
+            full = key.displacements["skin"].dense(n)
+            ours = match.displacements["skin"].dense(n)
+            largest = np.linalg.norm(full, axis=1).max()
+            error = np.linalg.norm(ours - full, axis=1)
+            rows.append(
+                (
+                    number,
+                    f"{key.reference:g}",
+                    f"{largest:.2f}",
+                    f"{error.max() / largest:.1%}",
+                    f"{np.percentile(error, 99) / largest:.1%}",
+                )
+            )
+    print_table(
+        f"17,000 vertices: lattice of {lattice_report.lattice} ({lattice_seconds:.0f} s) against "
+        f"the full skin ({full_seconds:.0f} s); target: at most 5% of the key's largest move",
+        ("FAP", "reference", "largest mm", "largest difference", "99th percentile"),
+        rows,
+    )
+
+
+def paper(jobs: int) -> None:
+    report = json.loads((ROOT / "docs" / "face-build.json").read_text())
+    keys = [k for k in report["keys"] if k["supported"]]
+    rows = []
+    for vertices, (name, paper_vertices, _, paper_tafm) in PAPER.items():
+        inputs = head_inputs(vertices)
+        synth = Synthesizer(inputs.anatomy())
+        synth.prepare()
+        seconds, steps = 0.0, 0
+        for key in keys:
             synth.anatomy.forget_systems()
             start = time.perf_counter()
-            synth.solve(key.muscles, key.jaw)
+            synth.solve(key["muscles"], key["jaw"])
             seconds += time.perf_counter() - start
             steps += synth.anatomy.last_stats.steps
-    return seconds, steps
+        ours = seconds / len(keys)
+        theirs = paper_tafm / PAPER_TARGETS
+        rows.append(
+            (
+                f"{len(inputs.skin)} ({name} {paper_vertices})",
+                f"{ours:.3f}",
+                f"{theirs:.3f}",
+                f"{theirs / ours:.2f}x",
+                f"{steps / len(keys):.1f}",
+            )
+        )
+    print_table(
+        f"one solve of a key from rest, per equilibrium ({len(keys)} keys of the sample build)",
+        ("lattice vertices", "seconds", "paper TAFM / 88", "vs paper", "Newton steps"),
+        rows,
+    )
 
 
-def measure(vertices: int, jobs: int, label: str = "", floor: bool = True) -> tuple:
-    inputs = head_inputs(vertices)
-    model, report = synthesize(inputs, jobs=jobs)
-    name, paper_vertices, paper_tb, paper_tafm = PAPER.get(
-        vertices, ("-", 0, float("nan"), float("nan"))
-    )
-    keys = sum(k.supported for k in report.keys)
-    equilibria, newton_steps = report.work()
-    floor_text = "-"
-    if floor:
-        floor_seconds, floor_steps = one_solve_a_key(inputs, report)
-        floor_text = f"{floor_seconds:.1f} ({paper_tafm / floor_seconds:.1f}x, {floor_steps} steps)"
-    return (
-        f"{len(inputs.skin)} v ({name} {paper_vertices} v){label}",
-        f"{report.tb:.2f}",
-        f"{paper_tb:.2f}",
-        f"{paper_tb / report.tb:.1f}x",
-        f"{report.tafm:.1f}",
-        f"{paper_tafm:.1f}",
-        f"{paper_tafm / report.tafm:.2f}x",
-        f"{keys} keys, {len(model.fap_targets)} FAPs + 20",
-        f"{equilibria} / {newton_steps}",
-        floor_text,
-    )
+SECTIONS = {"sample": sample, "scale": scale, "accuracy": accuracy, "paper": paper}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--vertices", type=int, nargs="*", default=[500, 900, 2200])
-    parser.add_argument(
-        "--jobs",
-        type=int,
-        default=default_jobs(),
-        help="worker processes (default: the CPUs, up to 4)",
-    )
+    parser.add_argument("--only", choices=SECTIONS, action="append")
+    parser.add_argument("--jobs", type=int, default=default_jobs(), help="worker processes")
     args = parser.parse_args()
-    rows = []
-    # A first anatomy warms up imports and caches, so that TB measures the work, not the start-up.
-    head_inputs(min(args.vertices)).anatomy()
-    for vertices in args.vertices:
-        rows.append(measure(vertices, args.jobs))
-    if args.jobs > 1:
-        # The same-run baseline of the workers: the smallest head built by one process.
-        rows.append(measure(min(args.vertices), 1, " (1 process)", floor=False))
-    print_table(
-        f"afm build ({args.jobs} worker processes): TB and TAFM beside the paper's Table 4",
-        (
-            "mesh",
-            "TB s",
-            "paper TB",
-            "TB x",
-            "TAFM s",
-            "paper TAFM",
-            "TAFM x",
-            "targets",
-            "solves / steps",
-            "keys solved once s",
-        ),
-        rows,
-    )
-    print("  target: at least 10x faster than the paper at the same vertex counts")
-    print(
-        "  keys solved once: every key's muscles and jaw (as the build found them) solved once"
-        " from rest by one process, the floor of any fit with this solver"
-    )
+    for name in args.only or SECTIONS:
+        SECTIONS[name](args.jobs)
 
 
 if __name__ == "__main__":

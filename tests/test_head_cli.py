@@ -59,8 +59,8 @@ def test_summary_fapu_is_what_the_files_give(written):
 @pytest.mark.parametrize(
     ("arguments", "message"),
     [
-        (["--vertices", "100"], "between 500 and 50000"),
-        (["--vertices", "60000"], "between 500 and 50000"),
+        (["--vertices", "100"], "between 500 and 100000"),
+        (["--vertices", "150000"], "between 500 and 100000"),
         (["-o", "{dir}/head.ply"], "ending in .obj"),
         (["-o", "{dir}/missing/head.obj"], "does not exist"),
         (["-o", "{dir}/folder.obj"], "is a directory"),

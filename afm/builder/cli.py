@@ -54,7 +54,8 @@ from fapstream._atomic import atomic_output
     type=click.IntRange(min=0),
     metavar="N",
     help="Simulate on a simplified copy of the skin of about N vertices and carry the targets "
-    "to the full skin [default: 1200, for skins over 1500 vertices]; 0: simulate the skin itself.",
+    "to the full skin [default: 18 per MW0^2 of skin, 1200 for the sample head; a skin at most "
+    "1.25 times that is simulated as it is]; 0: simulate the skin itself.",
 )
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def command(

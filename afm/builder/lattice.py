@@ -8,7 +8,8 @@ each target to the full mesh:
 
 - `simplify`: half-edge collapses (a vertex removed by moving it onto a neighbour, so every
   lattice vertex is a vertex of the skin), cheapest first by the quadric error of the surface
-  (Garland and Heckbert), weighted to keep detail where the face moves most (the lips, the lids),
+  (Garland and Heckbert) plus a term in the edge's length, weighted to keep detail where the
+  face moves most (the lips, the lids, the tissue over the teeth),
   never removing a feature point or a boundary vertex (the mouth slit, the eyes' openings, the
   neck), never folding a triangle or breaking the surface's manifoldness;
 - `Embedding`: each full-mesh vertex as barycentric coordinates in its nearest lattice triangle
@@ -23,6 +24,7 @@ import heapq
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 #: Vertices near the lips and the lids are this many times dearer to remove (at the feature
 #: point, fading over `DETAIL_REACH` x MW0).
@@ -34,6 +36,13 @@ MAX_TURN = 45.0
 #: ... nor make a triangle thinner than this (4 sqrt(3) area / sum of squared edges; 1 for an
 #: equilateral triangle, about 0.5 for one with a 30-degree angle), unless it already was.
 MIN_QUALITY = 0.4
+#: How firmly a boundary vertex is held to its boundary's curve, against the surface's planes.
+BOUNDARY_WEIGHT = 10.0
+#: A collapse costs its quadric error plus this x its edge length^4 (the same units: area x
+#: distance^2): short edges go first whatever the surface, so the lattice's spacing follows
+#: the detail weights, not the input's resolution (the lips end up about DETAIL_WEIGHT^(1/4),
+#: 2.4 times, finer than the scalp on any mesh).
+LENGTH_WEIGHT = 0.1
 #: Feature-point groups whose neighbourhood keeps detail: inner and outer lips, eyelids.
 DETAILED_GROUPS = (2, 3, 8)
 
@@ -61,6 +70,51 @@ def _quadrics(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     return out
 
 
+def _boundary_quadrics(vertices: np.ndarray, triangles: np.ndarray, quadric: np.ndarray) -> None:
+    """Add to ``quadric`` the planes that hold each boundary edge and stand across its
+    triangle: a boundary vertex may then slide along the boundary but not off its curve."""
+    edges = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    owner = np.tile(np.arange(len(triangles)), 3)
+    key = np.sort(edges, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    lone = counts[inverse.ravel()] == 1
+    a, b = vertices[edges[lone, 0]], vertices[edges[lone, 1]]
+    t = triangles[owner[lone]]
+    face = np.cross(vertices[t[:, 1]] - vertices[t[:, 0]], vertices[t[:, 2]] - vertices[t[:, 0]])
+    across = np.cross(b - a, face)
+    across /= np.maximum(np.linalg.norm(across, axis=1, keepdims=True), 1e-30)
+    plane = np.column_stack([across, -(across * a).sum(axis=1)])
+    weight = BOUNDARY_WEIGHT * ((b - a) ** 2).sum(axis=1)
+    q = weight[:, None, None] * plane[:, :, None] * plane[:, None, :]
+    np.add.at(quadric, edges[lone, 0], q)
+    np.add.at(quadric, edges[lone, 1], q)
+
+
+def _twins(x: np.ndarray) -> np.ndarray:
+    """(V,) vertices that share their position with another (a seam, or lips that meet)."""
+    from scipy.spatial import cKDTree
+
+    scale = float(np.linalg.norm(np.ptp(x, axis=0))) or 1.0
+    pairs = cKDTree(x).query_pairs(1e-6 * scale, output_type="ndarray")
+    out = np.zeros(len(x), bool)
+    out[pairs.ravel()] = True
+    return out
+
+
+def mirror_vertices(x: np.ndarray, tolerance: float = 1e-5) -> np.ndarray:
+    """(V,) each vertex's mirror image about x = 0 (itself on the plane), or all -1 when fewer
+    than 99% of the vertices have one (the mesh is not symmetric)."""
+    from scipy.spatial import cKDTree
+
+    scale = float(np.linalg.norm(np.ptp(x, axis=0))) or 1.0
+    flipped = x * np.array([-1.0, 1.0, 1.0])
+    distance, index = cKDTree(x).query(flipped)
+    found = distance <= tolerance * scale
+    if found.mean() < 0.99:
+        return np.full(len(x), -1, np.int64)
+    return np.where(found, index, -1).astype(np.int64)
+
+
 def _boundary_vertices(triangles: np.ndarray, n: int) -> np.ndarray:
     edges = np.sort(
         np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1
@@ -80,110 +134,281 @@ def simplify(
 ) -> Simplified:
     """Collapse ``vertices`` (V, 3) / ``triangles`` (T, 3) down to about ``target`` vertices.
 
-    ``locked`` (V,) bool: vertices never removed (feature points); boundary vertices are locked
-    too. ``detail`` (V,) >= 1 multiplies the cost of removing each vertex.
+    ``locked`` (V,) bool: vertices never removed (feature points); boundary vertices are kept
+    too, except that they may slide along their boundary (held to its curve by the planes
+    across each boundary edge). ``detail`` (V,) >= 1 multiplies the cost of removing each
+    vertex. A mesh symmetric
+    about the plane x = 0 (as a face modelled so is) is simplified symmetrically: each collapse
+    is made with its mirror image, and vertices on the plane slide only along it, so the
+    left and right targets of a symmetric face stay each other's mirror.
     """
-    x = np.asarray(vertices, np.float64)
-    tris = np.asarray(triangles, np.int64).copy()
+    x = np.ascontiguousarray(vertices, np.float64)
+    tris = np.ascontiguousarray(triangles, np.int64).copy()
     n = len(x)
-    detail = np.ones(n) if detail is None else np.asarray(detail, np.float64)
-    fixed = np.asarray(locked, bool) | _boundary_vertices(tris, n)
+    detail = np.ones(n) if detail is None else np.ascontiguousarray(detail, np.float64)
+    boundary = _boundary_vertices(tris, n)
+    # A boundary vertex slides along its boundary, unless it has a twin (a seam, or the other
+    # lip of a closed mouth), whose copy must stay where it is.
+    fixed = np.asarray(locked, bool) | (boundary & _twins(x))
     quadric = _quadrics(x, tris)
-    faces_of: list[set[int]] = [set() for _ in range(n)]
-    for t, (a, b, c) in enumerate(tris):
-        faces_of[a].add(t)
-        faces_of[b].add(t)
-        faces_of[c].add(t)
-    alive_face = np.ones(len(tris), bool)
-    alive = np.array([bool(f) for f in faces_of])
-    version = np.zeros(n, np.int64)
-    cos_turn = np.cos(np.radians(MAX_TURN))
-
-    def neighbours(u: int) -> set[int]:
-        out = set()
-        for t in faces_of[u]:
-            out.update(tris[t].tolist())
-        out.discard(u)
-        return out
-
-    def cost(u: int, v: int) -> float:
-        p = np.append(x[v], 1.0)
-        return float(p @ quadric[u] @ p) * detail[u]
-
-    def best(u: int) -> tuple[float, int] | None:
-        if fixed[u] or not alive[u]:
-            return None
-        options = [(cost(u, v), v) for v in neighbours(u)]
-        return min(options) if options else None
-
-    def normal(a, b, c) -> np.ndarray:
-        return np.cross(x[b] - x[a], x[c] - x[a])
-
-    def quality(a, b, c) -> float:
-        """4 sqrt(3) area / sum of squared edges: 1 equilateral, 0 a sliver."""
-        edges = (x[b] - x[a]) @ (x[b] - x[a]) + (x[c] - x[b]) @ (x[c] - x[b])
-        edges += (x[a] - x[c]) @ (x[a] - x[c])
-        return 2.0 * np.sqrt(3.0) * np.linalg.norm(normal(a, b, c)) / max(edges, 1e-300)
-
-    def can_collapse(u: int, v: int) -> bool:
-        shared = faces_of[u] & faces_of[v]
-        if len(shared) != 2:  # an interior edge has two triangles; anything else is a border
-            return False
-        opposite = {int(w) for t in shared for w in tris[t] if w != u and w != v}
-        if (neighbours(u) & neighbours(v)) != opposite:  # the link condition: stays manifold
-            return False
-        for t in faces_of[u] - shared:
-            a, b, c = tris[t]
-            before = normal(a, b, c)
-            moved = [v if w == u else w for w in (a, b, c)]
-            after = normal(*moved)
-            size = np.linalg.norm(before) * np.linalg.norm(after)
-            if size <= 0 or before @ after < cos_turn * size:
-                return False
-            # no slivers: a lattice of thin triangles is stiff and slow to solve
-            if quality(*moved) < min(MIN_QUALITY, quality(a, b, c)):
-                return False
-        return True
-
-    heap = []
-    for u in range(n):
-        found = best(u)
-        if found is not None:
-            heapq.heappush(heap, (found[0], u, found[1], 0))
-    count = int(alive.sum())
-    while count > target and heap:
-        _, u, v, stamp = heapq.heappop(heap)
-        if stamp != version[u] or not alive[u] or not alive[v]:
-            continue
-        if not can_collapse(u, v):
-            # try its next-best neighbour later: push it back with a penalty
-            version[u] += 1
-            others = [(cost(u, w), w) for w in neighbours(u) if w != v and can_collapse(u, w)]
-            if others:
-                c, w = min(others)
-                heapq.heappush(heap, (c, u, w, version[u]))
-            continue
-        shared = faces_of[u] & faces_of[v]
-        for t in shared:
-            alive_face[t] = False
-            for w in tris[t]:
-                faces_of[w].discard(t)
-        for t in list(faces_of[u]):
-            tris[t][tris[t] == u] = v
-            faces_of[v].add(t)
-        faces_of[u] = set()
-        alive[u] = False
-        quadric[v] += quadric[u]
-        count -= 1
-        for w in neighbours(v) | {v}:
-            version[w] += 1
-            found = best(w)
-            if found is not None:
-                heapq.heappush(heap, (found[0], w, found[1], version[w]))
+    _boundary_quadrics(x, tris, quadric)
+    mirror = mirror_vertices(x)
+    alive, alive_face = _collapse(
+        x,
+        tris,
+        fixed,
+        boundary,
+        detail,
+        quadric,
+        mirror,
+        int(target),
+        np.cos(np.radians(MAX_TURN)),
+        MIN_QUALITY,
+    )
     kept = np.flatnonzero(alive)
     index = np.full(n, -1, np.int64)
     index[kept] = np.arange(len(kept))
     return Simplified(kept, index[tris[alive_face]])
+
+
+# Most triangles a vertex may gather while the lattice is simplified (a collapse that would
+# give a vertex more is not made).
+_RING = 40
+
+
+@njit(cache=True)
+def _collapse(x, tris, fixed, boundary, detail, quadric, mirror, target, cos_turn, min_quality):
+    """The collapses of `simplify`, in place on ``tris``; returns (alive vertices, alive faces)."""
+    n, m = x.shape[0], tris.shape[0]
+    ring = np.full((n, _RING), -1, np.int64)
+    ring_n = np.zeros(n, np.int64)
+    alive_face = np.ones(m, np.bool_)
+    for t in range(m):
+        for k in range(3):
+            w = tris[t, k]
+            if ring_n[w] < _RING:
+                ring[w, ring_n[w]] = t
+                ring_n[w] += 1
+            else:
+                fixed[w] = True  # too crowded to reason about: keep it
+    alive = ring_n > 0
+    version = np.zeros(n, np.int64)
+    heap = [(0.0, -1, -1, -1)]
+    heap.pop()
+    for u in range(n):
+        c, v = _best(
+            u, x, tris, ring, ring_n, fixed, boundary, alive, quadric, detail, mirror, -1, 2.0, 0.0
+        )
+        if v >= 0:
+            heapq.heappush(heap, (c, u, v, 0))
+    count = alive.sum()
+    while count > target and len(heap) > 0:
+        _, u, v, stamp = heapq.heappop(heap)
+        if stamp != version[u] or not alive[u] or not alive[v]:
+            continue
+        mu, mv = mirror[u], mirror[v]
+        paired = mu >= 0 and mv >= 0 and mu != u
+        ok = _can_collapse(u, v, x, tris, ring, ring_n, boundary, cos_turn, min_quality)
+        if ok and paired:
+            ok = alive[mu] and alive[mv] and mu != v and not fixed[mu]
+            ok = ok and _can_collapse(
+                mu, mv, x, tris, ring, ring_n, boundary, cos_turn, min_quality
+            )
+        if not ok:
+            version[u] += 1  # its best move is barred: offer its next best one
+            c, w = _best(
+                u, x, tris, ring, ring_n, fixed, boundary, alive, quadric, detail, mirror, v,
+                cos_turn, min_quality,
+            )  # fmt: skip
+            if w >= 0:
+                heapq.heappush(heap, (c, u, w, version[u]))
+            continue
+        count -= _apply(u, v, tris, ring, ring_n, alive, alive_face, quadric)
+        moved = np.array([v, -1], np.int64)
+        if paired:
+            count -= _apply(mu, mv, tris, ring, ring_n, alive, alive_face, quadric)
+            moved[1] = mv
+        for a in moved:
+            if a < 0:
+                continue
+            around = _neighbours(a, tris, ring, ring_n)
+            for w in np.append(around, a):
+                version[w] += 1
+                c, z = _best(
+                    w, x, tris, ring, ring_n, fixed, boundary, alive, quadric, detail, mirror, -1,
+                    2.0, 0.0,
+                )  # fmt: skip
+                if z >= 0:
+                    heapq.heappush(heap, (c, w, z, version[w]))
+    return alive, alive_face
+
+
+@njit(cache=True)
+def _apply(u, v, tris, ring, ring_n, alive, alive_face, quadric) -> int:
+    """Collapse ``u`` onto ``v``: their two triangles go, ``u``'s others take ``v``."""
+    shared = np.empty(2, np.int64)
+    count = 0
+    for j in range(ring_n[u]):
+        t = ring[u, j]
+        if count < 2 and (tris[t, 0] == v or tris[t, 1] == v or tris[t, 2] == v):
+            shared[count] = t
+            count += 1
+    for i in range(count):
+        t = shared[i]
+        alive_face[t] = False
+        for k in range(3):
+            _drop(ring, ring_n, tris[t, k], t)
+    for j in range(ring_n[u]):
+        t = ring[u, j]
+        for k in range(3):
+            if tris[t, k] == u:
+                tris[t, k] = v
+        ring[v, ring_n[v]] = t
+        ring_n[v] += 1
+    ring_n[u] = 0
+    alive[u] = False
+    quadric[v] += quadric[u]
+    return 1
+
+
+@njit(cache=True)
+def _drop(ring, ring_n, w, t) -> None:
+    for j in range(ring_n[w]):
+        if ring[w, j] == t:
+            ring[w, j] = ring[w, ring_n[w] - 1]
+            ring_n[w] -= 1
+            return
+
+
+@njit(cache=True)
+def _neighbours(u, tris, ring, ring_n) -> np.ndarray:
+    out = np.empty(3 * ring_n[u], np.int64)
+    count = 0
+    for j in range(ring_n[u]):
+        t = ring[u, j]
+        for k in range(3):
+            w = tris[t, k]
+            if w == u:
+                continue
+            seen = False
+            for i in range(count):
+                if out[i] == w:
+                    seen = True
+                    break
+            if not seen:
+                out[count] = w
+                count += 1
+    return out[:count]
+
+
+@njit(cache=True)
+def _best(
+    u, x, tris, ring, ring_n, fixed, boundary, alive, quadric, detail, mirror, barred, cos_turn,
+    quality,
+):  # fmt: skip
+    """(cost, neighbour) of ``u``'s cheapest collapse (-1: none); with ``barred`` (>= 0), the
+    cheapest other one that `_can_collapse` allows. A vertex on the mirror plane moves only
+    along it, one on a boundary only along the boundary."""
+    if fixed[u] or not alive[u]:
+        return 0.0, -1
+    best_cost, best_v = np.inf, -1
+    on_plane = mirror[u] == u
+    for v in _neighbours(u, tris, ring, ring_n):
+        if v == barred or (on_plane and mirror[v] != v) or (boundary[u] and not boundary[v]):
+            continue
+        d = x[u] - x[v]
+        length = d @ d
+        c = (_quadric_cost(quadric[u], x[v]) + LENGTH_WEIGHT * length * length) * detail[u]
+        if c < best_cost:
+            if barred >= 0 and not _can_collapse(
+                u, v, x, tris, ring, ring_n, boundary, cos_turn, quality
+            ):
+                continue
+            best_cost, best_v = c, v
+    return best_cost, best_v
+
+
+@njit(cache=True)
+def _can_collapse(u, v, x, tris, ring, ring_n, boundary, cos_turn, min_quality) -> bool:
+    """An edge whose collapse keeps the surface manifold (the link condition), turns no
+    triangle past the limit and makes no sliver: an interior edge (two triangles), or a
+    boundary vertex sliding along its boundary edge (one)."""
+    shared = 0
+    opposite = np.full(2, -1, np.int64)
+    others = np.empty(ring_n[u], np.int64)
+    n_others = 0
+    for j in range(ring_n[u]):
+        t = ring[u, j]
+        if tris[t, 0] == v or tris[t, 1] == v or tris[t, 2] == v:
+            if shared == 2:
+                return False
+            for k in range(3):
+                w = tris[t, k]
+                if w != u and w != v:
+                    opposite[shared] = w
+            shared += 1
+        else:
+            others[n_others] = t
+            n_others += 1
+    along = boundary[u]
+    if shared != (1 if along else 2) or ring_n[u] + ring_n[v] - 2 * shared > _RING:
+        return False
+    near_u = _neighbours(u, tris, ring, ring_n)
+    near_v = _neighbours(v, tris, ring, ring_n)
+    common = 0
+    for a in near_u:
+        for b in near_v:
+            if a == b:
+                if a != opposite[0] and a != opposite[1]:
+                    return False
+                common += 1
+    if common != shared:
+        return False
+    return _shapes_hold(x, tris, others[:n_others], u, v, cos_turn, min_quality)
+
+
+@njit(cache=True)
+def _quadric_cost(q: np.ndarray, p: np.ndarray) -> float:
+    """p^T Q p for the homogeneous point (p, 1)."""
+    h = (p[0], p[1], p[2], 1.0)
+    total = 0.0
+    for i in range(4):
+        for j in range(4):
+            total += h[i] * q[i, j] * h[j]
+    return total
+
+
+@njit(cache=True)
+def _shapes_hold(x, tris, faces, u, v, cos_turn, min_quality) -> bool:
+    """Whether moving ``u`` onto ``v`` leaves each of ``faces`` (``u``'s triangles that do not
+    also hold ``v``) turned by less than the turn limit and no thinner than ``min_quality``
+    (4 sqrt(3) area / sum of squared edges) unless it already was."""
+    for f in faces:
+        before = np.empty((3, 3))
+        after = np.empty((3, 3))
+        for k in range(3):
+            w = tris[f, k]
+            before[k] = x[w]
+            after[k] = x[v] if w == u else x[w]
+        n0 = np.cross(before[1] - before[0], before[2] - before[0])
+        n1 = np.cross(after[1] - after[0], after[2] - after[0])
+        size = np.sqrt((n0 @ n0) * (n1 @ n1))
+        if size <= 0.0 or n0 @ n1 < cos_turn * size:
+            return False
+        q0 = _quality(before, n0)
+        q1 = _quality(after, n1)
+        if q1 < min(min_quality, q0):  # no slivers: a lattice of thin triangles is slow to solve
+            return False
+    return True
+
+
+@njit(cache=True)
+def _quality(corners, normal) -> float:
+    edges = 0.0
+    for k in range(3):
+        d = corners[(k + 1) % 3] - corners[k]
+        edges += d @ d
+    return 2.0 * np.sqrt(3.0) * np.sqrt(normal @ normal) / max(edges, 1e-300)
 
 
 def detail_weights(
@@ -385,10 +610,24 @@ def _closest_on_triangle(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
     return w
 
 
-#: The lattice's default size, in skin vertices, and the smallest skin worth simplifying (below
-#: `DEFAULT_SIZE` x `WORTH_IT` the skin is simulated as it is).
-DEFAULT_SIZE = 1200
+#: The lattice's size: this many vertices per MW0^2 of skin, an even spacing of a quarter of
+#: MW0 (13 mm on the sample head, whose muscles' zones span 2-5 cm); the collapses leave the
+#: lips, the lids and the tissue over the teeth finer than that, the scalp and neck coarser.
+DENSITY = 18.0
+SIZE_RANGE = (600, 4000)
+#: A skin at most this many times the lattice's size is simulated as it is.
 WORTH_IT = 1.25
+
+
+def default_size(skin, mw0: float) -> int:
+    """The lattice's size for ``skin`` (a `Part`): `DENSITY` vertices per MW0^2 of its area."""
+    v = skin.vertices.astype(np.float64)
+    t = skin.triangles
+    area = (
+        0.5
+        * np.linalg.norm(np.cross(v[t[:, 1]] - v[t[:, 0]], v[t[:, 2]] - v[t[:, 0]]), axis=1).sum()
+    )
+    return int(np.clip(round(DENSITY * area / mw0**2), *SIZE_RANGE))
 
 
 @dataclass(frozen=True)
@@ -421,15 +660,17 @@ class Lattice:
         return replace(target, displacements=displacements)
 
 
-def simplify_inputs(inputs, size: int):
+def simplify_inputs(inputs, size: int | None = None):
     """(inputs with the skin replaced by its lattice, `Lattice`) or (inputs, None) where the
-    skin is no bigger than about ``size`` already."""
+    skin is no bigger than about ``size`` already (`default_size` if None; 0: never)."""
     import time
 
     from afm.builder.inputs import BuildInputs, skin_problems
     from afm.model import Part
 
     skin = inputs.skin
+    if size is None:
+        size = default_size(skin, inputs.fapu.MW0)
     if size <= 0 or len(skin) <= WORTH_IT * size:
         return inputs, None
     start = time.perf_counter()

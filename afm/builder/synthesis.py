@@ -26,7 +26,7 @@ import numpy as np
 import fapstream
 from afm.builder.anatomy import Anatomy
 from afm.builder.inputs import BuildInputs
-from afm.builder.lattice import DEFAULT_SIZE, Lattice, simplify_inputs
+from afm.builder.lattice import Lattice, simplify_inputs
 from afm.builder.mapping import (
     CANNOT,
     EXPRESSIONS,
@@ -435,14 +435,15 @@ def synthesize(
     for any number of them; ``progress`` is called with each target's label as it is done.
 
     The simulation runs on a lattice of about ``lattice`` skin vertices (default
-    `lattice.DEFAULT_SIZE`; 0: on the skin as it is), a simplified copy of the skin, and each
-    target is carried to the full skin by the lattice's embedding (`afm.builder.lattice`)."""
+    `lattice.default_size`, from the skin's area in MW0; 0: on the skin as it is), a simplified
+    copy of the skin, and each target is carried to the full skin by the lattice's embedding
+    (`afm.builder.lattice`)."""
     jobs = default_jobs() if jobs is None else jobs
     say = progress or (lambda label: None)
     report = BuildReport(vertices=len(inputs.skin))
     start = time.perf_counter()
     full = inputs
-    inputs, carrier = simplify_inputs(full, DEFAULT_SIZE if lattice is None else lattice)
+    inputs, carrier = simplify_inputs(full, lattice)
     report.lattice = len(inputs.skin)
     if carrier is not None:
         report.notes.append(

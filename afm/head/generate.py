@@ -18,7 +18,7 @@ from .proportions import HeadProportions
 from .skin import mirror_half, refine_half
 
 MIN_VERTICES = 500
-MAX_VERTICES = 50_000
+MAX_VERTICES = 100_000
 
 
 @lru_cache(maxsize=4)
@@ -36,7 +36,7 @@ def generate_head(vertices: int = 2000, proportions: HeadProportions | None = No
 
     Deterministic: the same arguments give identical arrays. Units mm, MPEG-4 axes (+x = the face's own
     left, +y up, +z out of the face); origin between the ear canals at the height of the pupils (roughly the
-    centre of the head). ``vertices`` counts the skin only (500 ... 50000); the eyeballs, teeth and tongue
+    centre of the head). ``vertices`` counts the skin only (500 ... 100000); the eyeballs, teeth and tongue
     scale with it (about vertices/12 each, within fixed bounds).
     """
     if not MIN_VERTICES <= vertices <= MAX_VERTICES:
