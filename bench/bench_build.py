@@ -30,12 +30,9 @@ from pathlib import Path
 import numpy as np
 from _common import print_table
 
-from afm.builder.inputs import BuildInputs, load_inputs
+from afm.builder.inputs import BuildInputs, load_inputs, procedural_inputs
 from afm.builder.synthesis import Synthesizer, synthesize
 from afm.builder.workers import default_jobs
-from afm.fapu import measure_fapu
-from afm.head import generate_head
-from afm.model import Part
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = {  # vertices: (name, paper vertices, TB s, TAFM s)
@@ -45,15 +42,6 @@ PAPER = {  # vertices: (name, paper vertices, TB s, TAFM s)
 }
 PAPER_TARGETS = 88
 ACCURACY_KEYS = (3, 5, 12, 31)  # open_jaw, raise_b_midlip, raise_l_cornerlip, raise_l_i_eyebrow
-
-
-def head_inputs(vertices: int) -> BuildInputs:
-    head = generate_head(vertices=vertices)
-    parts = {
-        n: Part(n, p.vertices, p.triangles, role=n, colors=p.colors) for n, p in head.parts.items()
-    }
-    points = {n: parts[p].vertices[i].astype(float) for n, (p, i) in head.fdps.items()}
-    return BuildInputs(parts, dict(head.fdps), measure_fapu(points), f"head {vertices}", "bench")
 
 
 def peak_memory_mb() -> tuple[float, float]:
@@ -84,7 +72,7 @@ def sample(jobs: int) -> None:
 def scale(jobs: int) -> None:
     rows, times = [], {}
     for vertices in (4000, 60000):
-        inputs = head_inputs(vertices)
+        inputs = procedural_inputs(vertices)
         _, report, seconds = timed_build(inputs, jobs)
         times[vertices] = seconds
         own, child = peak_memory_mb()
@@ -107,7 +95,7 @@ def scale(jobs: int) -> None:
 
 
 def accuracy(jobs: int) -> None:
-    inputs = head_inputs(17000)
+    inputs = procedural_inputs(17000)
     options = {"faps": list(ACCURACY_KEYS), "high_level": False}
     lattice_model, lattice_report, lattice_seconds = timed_build(inputs, jobs, **options)
     full_model, full_report, full_seconds = timed_build(inputs, jobs, lattice=0, **options)
@@ -146,7 +134,7 @@ def paper(jobs: int) -> None:
     keys = [k for k in report["keys"] if k["supported"]]
     rows = []
     for vertices, (name, paper_vertices, _, paper_tafm) in PAPER.items():
-        inputs = head_inputs(vertices)
+        inputs = procedural_inputs(vertices)
         synth = Synthesizer(inputs.anatomy())
         synth.prepare()
         seconds, steps = 0.0, 0

@@ -17,7 +17,7 @@ python samples/make_streams.py
 # The small hand-made stream of the README's first command.
 python samples/make_demo.py
 
-# The face model, out of the simulation (two to four minutes on two cores), its build report, and
+# The face model, out of the simulation (about half a minute on two cores), its build report, and
 # the pictures in docs/: a contact sheet of every target, the README's frame (a frame of the video
 # the README's main command makes) and sheets of frames of the sample speech and a corpus stream.
 afm build samples/head.obj samples/head.fdp -o samples/face.afm --report docs/face-build.json

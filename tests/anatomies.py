@@ -31,16 +31,11 @@ def candide_inputs(levels: int = 1):
 
 @cache
 def head_inputs(vertices: int = 900):
-    from afm.head import generate_head
+    from afm.builder.inputs import procedural_inputs
 
-    head = generate_head(vertices=vertices)
-    parts = {
-        name: afm.Part(name, p.vertices, p.triangles, role=name, colors=p.colors)
-        for name, p in head.parts.items()
-    }
-    points = {n: parts[p].vertices[i].astype(float) for n, (p, i) in head.fdps.items()}
-    vertex_of = {n: i for n, (p, i) in head.fdps.items() if p == "skin"}
-    return parts, points, vertex_of
+    inputs = procedural_inputs(vertices)
+    vertex_of = {n: i for n, (p, i) in inputs.fdps.items() if p == "skin"}
+    return inputs.parts, inputs.points, vertex_of
 
 
 @cache

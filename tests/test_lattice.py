@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from afm.builder.inputs import BuildInputs
+from afm.builder.inputs import procedural_inputs
 from afm.builder.lattice import (
     MIN_QUALITY,
     default_size,
@@ -17,23 +17,11 @@ from afm.builder.lattice import (
     simplify_inputs,
 )
 from afm.builder.synthesis import synthesize
-from afm.fapu import measure_fapu
-from afm.head import generate_head
-from afm.model import Part
-
-
-def head_inputs(vertices: int) -> BuildInputs:
-    head = generate_head(vertices=vertices)
-    parts = {
-        n: Part(n, p.vertices, p.triangles, role=n, colors=p.colors) for n, p in head.parts.items()
-    }
-    points = {n: parts[p].vertices[i].astype(float) for n, (p, i) in head.fdps.items()}
-    return BuildInputs(parts, dict(head.fdps), measure_fapu(points), f"head {vertices}", "test")
 
 
 @pytest.fixture(scope="module")
 def head():
-    return head_inputs(3000)
+    return procedural_inputs(3000)
 
 
 @pytest.fixture(scope="module")
@@ -164,7 +152,7 @@ def test_the_embedding_does_not_jump_across_the_mouth(head, lattice):
 
 
 def test_default_size_follows_the_head_not_its_vertex_count():
-    small, big = head_inputs(2000), head_inputs(8000)
+    small, big = procedural_inputs(2000), procedural_inputs(8000)
     a = default_size(small.skin, small.fapu.MW0)
     b = default_size(big.skin, big.fapu.MW0)
     assert abs(a - b) <= 0.02 * a
@@ -187,7 +175,7 @@ def test_a_build_on_a_lattice_meets_its_feature_points_on_the_full_skin():
     feature point as the report says, and every target passes the checks on the full skin."""
     from player import check_targets
 
-    inputs = head_inputs(2500)
+    inputs = procedural_inputs(2500)
     model, report = synthesize(inputs, faps=[3, 5, 31], high_level=False, lattice=700, jobs=1)
     assert report.lattice == 700 and len(model.skin) == len(inputs.skin)
     assert any("lattice of 700" in note for note in report.notes)

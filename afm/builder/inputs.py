@@ -124,6 +124,20 @@ def load_inputs(
     )
 
 
+def procedural_inputs(vertices: int = 2000) -> BuildInputs:
+    """The project's procedural head (`afm.head.generate_head`) at ``vertices`` skin vertices,
+    as build inputs (each part's role is its name): for benchmarks and tests."""
+    from afm.fapu import measure_fapu
+    from afm.head import generate_head
+
+    head = generate_head(vertices=vertices)
+    parts = {
+        n: Part(n, p.vertices, p.triangles, role=n, colors=p.colors) for n, p in head.parts.items()
+    }
+    points = {n: parts[p].vertices[i].astype(np.float64) for n, (p, i) in head.fdps.items()}
+    return BuildInputs(parts, dict(head.fdps), measure_fapu(points), f"afm head {vertices}", "")
+
+
 # More than this share of the skin's triangles in trouble is not a mesh to simulate.
 _TOO_BROKEN = 0.2
 
