@@ -1,6 +1,6 @@
 """The build's speed at any resolution, and what the lattice costs in accuracy.
 
-    python bench/bench_build.py [--only sample|scale|accuracy|paper] [--jobs N]
+    python bench/bench_build.py [--only sample|scale|accuracy|paper] [--jobs N] [--lattice N]
 
 - sample: `afm build` of samples/head.obj (2,000 skin vertices, keys up each FAP's range) as the
   command runs it, on its lattice; target at most 60 s.
@@ -15,7 +15,8 @@
   paper's Table 4 TAFM divided by its 88 targets (68 FAPs, 14 visemes, 6 expressions; AthlonXP
   2.14 GHz).
 
-Times vary by 1.6x on these machines: the work (equilibria, Newton steps) is printed beside
+``--lattice N`` builds the sample and scale heads on lattices of N vertices instead of their
+default size. Times vary by 1.6x on these machines: the work (equilibria, Newton steps) is printed beside
 them, and every ratio is of two builds in the same run.
 """
 
@@ -57,9 +58,9 @@ def timed_build(inputs: BuildInputs, jobs: int, **options):
     return model, report, time.perf_counter() - start
 
 
-def sample(jobs: int) -> None:
+def sample(jobs: int, lattice: int | None = None) -> None:
     inputs = load_inputs(ROOT / "samples" / "head.obj", ROOT / "samples" / "head.fdp")
-    _, report, seconds = timed_build(inputs, jobs)
+    _, report, seconds = timed_build(inputs, jobs, lattice=lattice)
     equilibria, steps = report.work()
     keys = sum(k.supported for k in report.keys)
     print_table(
@@ -69,11 +70,11 @@ def sample(jobs: int) -> None:
     )
 
 
-def scale(jobs: int) -> None:
+def scale(jobs: int, lattice: int | None = None) -> None:
     rows, times = [], {}
     for vertices in (4000, 60000):
         inputs = procedural_inputs(vertices)
-        _, report, seconds = timed_build(inputs, jobs)
+        _, report, seconds = timed_build(inputs, jobs, lattice=lattice)
         times[vertices] = seconds
         own, child = peak_memory_mb()
         equilibria, steps = report.work()
@@ -94,10 +95,12 @@ def scale(jobs: int) -> None:
     )
 
 
-def accuracy(jobs: int) -> None:
+def accuracy(jobs: int, lattice: int | None = None) -> None:
     inputs = procedural_inputs(17000)
     options = {"faps": list(ACCURACY_KEYS), "high_level": False}
-    lattice_model, lattice_report, lattice_seconds = timed_build(inputs, jobs, **options)
+    lattice_model, lattice_report, lattice_seconds = timed_build(
+        inputs, jobs, lattice=lattice, **options
+    )
     full_model, full_report, full_seconds = timed_build(inputs, jobs, lattice=0, **options)
     n = len(inputs.skin)
     rows = []
@@ -129,7 +132,7 @@ def accuracy(jobs: int) -> None:
     )
 
 
-def paper(jobs: int) -> None:
+def paper(jobs: int, lattice: int | None = None) -> None:
     report = json.loads((ROOT / "docs" / "face-build.json").read_text())
     keys = [k for k in report["keys"] if k["supported"]]
     rows = []
@@ -169,9 +172,10 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--only", choices=SECTIONS, action="append")
     parser.add_argument("--jobs", type=int, default=default_jobs(), help="worker processes")
+    parser.add_argument("--lattice", type=int, help="lattice size (default: the builder's)")
     args = parser.parse_args()
     for name in args.only or SECTIONS:
-        SECTIONS[name](args.jobs)
+        SECTIONS[name](args.jobs, args.lattice)
 
 
 if __name__ == "__main__":
