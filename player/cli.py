@@ -16,6 +16,7 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import click
+import numpy as np
 
 from fapstream.cli import note_unknown, read_text, speech_options
 from player.cameras import Camera, parse_camera
@@ -316,6 +317,11 @@ def main(
     existing_file(face, "face model")
     if stream is not None:
         existing_file(stream, "FAP stream")
+        if _is_zip(stream) and not _is_zip(face):
+            raise click.UsageError(
+                f"{stream} is a face model and {face} is not: the face comes first, "
+                f"afmplay FACE.afm STREAM.fap"
+            )
     for target in (output, frames_dir):
         if target is not None:
             writable_folder(target)
@@ -380,6 +386,8 @@ def _run(
             elif not quiet:
                 click.echo("note: a GIF has no sound; the speech's sound is left out", err=True)
         model = load_model(face)
+        if not quiet:
+            note_unmoved(model, fap_stream)
         from player.render import preload
 
         preload()
@@ -418,6 +426,28 @@ def _run(
         click.echo(
             f"wrote {where}: {written} frames {size[0]}x{size[1]} at {animator.fps:g} fps, "
             f"{duration:.2f} s{sound}; {elapsed:.1f} s ({written / elapsed:.1f} fps, {found})",
+            err=True,
+        )
+
+
+def _is_zip(path: Path) -> bool:
+    """An .afm is a zip archive: its first bytes say so whatever the file is called."""
+    with open(path, "rb") as handle:
+        return handle.read(4) == b"PK\x03\x04"
+
+
+def note_unmoved(model, stream) -> None:
+    """One note naming the FAPs the stream drives that the model does not move."""
+    import fapstream
+
+    driven = (stream.values != 0) & stream.mask
+    numbers = [int(c) + 1 for c in np.flatnonzero(driven[:, 2:].any(axis=0)) + 2]
+    supported = model.supported_faps()
+    unmoved = [n for n in numbers if n not in supported]
+    if unmoved:
+        names = ", ".join(f"{n} {fapstream.FAPS[n].name}" for n in unmoved)
+        click.echo(
+            f"note: the stream drives FAPs this model does not move: {names} (`afm info` says why)",
             err=True,
         )
 

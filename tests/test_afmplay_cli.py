@@ -153,6 +153,29 @@ def test_unreadable_model_and_stream(files, tmp_path):
     assert not (tmp_path / "o.mp4").exists()
 
 
+def test_swapped_arguments_are_recognised(files, tmp_path):
+    face, stream = files
+    result = run(stream, face, "-o", tmp_path / "o.mp4")
+    one_line_error(result, "the face comes first")
+    assert not (tmp_path / "o.mp4").exists()
+
+
+def test_a_note_names_the_faps_the_model_does_not_move(files, tmp_path):
+    require_backend()
+    face, _ = files
+    values = np.zeros((5, fapstream.NUM_FAPS), np.int64)
+    values[:, fapstream.FAPS["puff_l_cheek"].index] = 300  # the sphere has no such target
+    values[:, fapstream.FAPS["open_jaw"].index] = 200
+    stream = tmp_path / "cheek.fap"
+    fapstream.write(fapstream.FapStream.from_frames(values, fps=25), stream)
+    result = run(face, stream, "--size", SIZE, "-o", tmp_path / "o.gif")
+    assert result.exit_code == 0, result.output
+    notes = [line for line in result.output.splitlines() if "does not move" in line]
+    assert len(notes) == 1 and "39 puff_l_cheek" in notes[0] and "open_jaw" not in notes[0]
+    quiet = run(face, stream, "--size", SIZE, "-o", tmp_path / "q.gif", "-q")
+    assert "does not move" not in quiet.output
+
+
 def test_bad_output_and_options(files, tmp_path):
     face, stream = files
     one_line_error(run(face, stream, "-o", tmp_path / "o.avi"), "unknown output type '.avi'")
