@@ -64,9 +64,10 @@ def command(
     """Build an Animatable Face Model from MESH and its MPEG-4 feature points FDPFILE.
 
     The skin (the surface holding FDP 2.1) becomes a multi-layer tissue with muscles placed from
-    the feature points, a skull and a movable jaw; every morph target (one or two per low-level
-    FAP, one per viseme and expression) is the equilibrium of that anatomy. Eyes, lower teeth and
-    tongue, in MESH or given with --part, become rigid parts.
+    the feature points, a skull and a movable jaw; every morph target (keys up each low-level
+    FAP's range, one per viseme and expression) is the equilibrium of that anatomy, simulated on
+    a lattice (a simplified copy of the skin, see --lattice) and carried to the full skin. Eyes,
+    lower teeth and tongue, in MESH or given with --part, become rigid parts.
 
     Example: afm build samples/head.obj samples/head.fdp -o face.afm --report build.json
     """
