@@ -2,7 +2,8 @@
 
 Every morph target of the model becomes a glTF morph target of the meshes it moves (sparse
 where it moves few vertices), named in ``mesh.extras.targetNames``: ``fap03_open_jaw@400`` for a
-low-level key (FAP 3 at 400 units), ``viseme_aa``, ``expression_joy``. The player fades visemes
+low-level key (FAP 3 at 400 units), ``viseme_aa``, ``expression_joy``. Each target also turns the normals it changes (NORMAL deltas), so viewers shade a moved
+face as moved. The player fades visemes
 and expressions region by region where low-level FAPs drive the region (`player.regions`), so
 on the skin each of them is split into its share of each region it moves: ``viseme_aa`` (the
 lower face), ``viseme_aa@eyelids``, ``viseme_aa@eyebrows``. Setting all of a viseme's shares to
@@ -38,6 +39,8 @@ _REGION_SUFFIX = ("", "@eyelids", "@eyebrows")
 # A region's share of a target that moves no vertex farther than this (times the head's size)
 # is left out: it is the smoothing's tail, not a motion.
 _NEGLIGIBLE = 1e-6
+# A normal that turns by less than this (a unit vector's change) is left as it is.
+_NORMAL_CHANGE = 1e-3
 
 
 @dataclass
@@ -129,6 +132,20 @@ def _normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     length = np.linalg.norm(out, axis=1, keepdims=True)
     out = np.where(length > 0, out / np.where(length > 0, length, 1), [0.0, 0.0, 1.0])
     return out.astype(np.float32)
+
+
+def _normal_deltas(
+    part: Part, triangles: np.ndarray, base: np.ndarray, indices: np.ndarray, deltas: np.ndarray
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(indices, normal deltas) of a target at full weight: how its vertex normals turn, so that
+    a viewer shades the moved face as it is (viewers blend normals with the same weights)."""
+    moved = part.vertices.astype(np.float64).copy()
+    moved[indices] += deltas
+    change = _normals(moved, triangles) - base
+    turning = np.flatnonzero(np.abs(change).max(axis=1) > _NORMAL_CHANGE)
+    if not len(turning):
+        return None
+    return turning, change[turning].astype(np.float32)
 
 
 def _linear(srgb: np.ndarray) -> np.ndarray:
@@ -287,11 +304,16 @@ def export_glb(
         primitive = {"attributes": attributes, "indices": indices, "material": len(materials) - 1}
         moving = []
         morphs = []
+        base_normals = _normals(part.vertices, triangles)
         for target in targets:
             found = _target_deltas(target, part, rig, threshold)
             if found is not None:
                 moving.append(target)
-                morphs.append({"POSITION": builder.sparse_vec3(len(part), *found)})
+                morph = {"POSITION": builder.sparse_vec3(len(part), *found)}
+                turned = _normal_deltas(part, triangles, base_normals, *found)
+                if turned is not None:
+                    morph["NORMAL"] = builder.sparse_vec3(len(part), *turned)
+                morphs.append(morph)
         mesh = {"name": part.name, "primitives": [primitive]}
         if morphs:
             primitive["targets"] = morphs

@@ -286,3 +286,22 @@ def test_textures_and_uvs_survive(tmp_path):
     back = afm.read_mesh(path).parts["skin"]
     assert np.abs(back.uvs - uvs).max() < 1e-6
     assert np.array_equal(back.material.texture, texture)
+
+
+def test_targets_turn_the_normals_they_change(exported):
+    """A target's NORMAL deltas are the change of the vertex normals it makes at full weight."""
+    from player.gltf_export import _normals
+
+    scene = Scene(exported[0])
+    mesh = {m["name"]: i for i, m in enumerate(scene.doc.json["meshes"])}["skin"]
+    primitive = scene.doc.json["meshes"][mesh]["primitives"][0]
+    rest = scene.doc.accessor(primitive["attributes"]["POSITION"]).astype(np.float64)
+    normals = scene.doc.accessor(primitive["attributes"]["NORMAL"]).astype(np.float64)
+    triangles = scene.doc.accessor(primitive["indices"]).reshape(-1, 3).astype(np.int64)
+    names = scene.target_names(mesh)
+    k = names.index("viseme_aa")
+    target = primitive["targets"][k]
+    assert "NORMAL" in target
+    moved = _normals(rest + scene.target(mesh, k), triangles)
+    turned = normals + scene.doc.accessor(target["NORMAL"])
+    assert np.abs(turned - moved).max() < 2e-3
