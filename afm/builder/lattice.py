@@ -482,6 +482,13 @@ class Embedding:
         offset = ((points - foot) * n).sum(axis=1)
         return cls(triangle, weights, offset, lattice_triangles)
 
+    def subset(self, vertices: np.ndarray) -> Embedding:
+        """The embedding of some of the full mesh's ``vertices`` only (carries just those)."""
+        return Embedding(
+            self.triangle[vertices], self.weights[vertices], self.offset[vertices],
+            self.lattice_triangles,
+        )  # fmt: skip
+
     def carry(self, rest: np.ndarray, displacement: np.ndarray) -> np.ndarray:
         """(V, 3) displacements of the full mesh for lattice ``displacement`` (n, 3) from
         ``rest`` (n, 3): moved with its triangle, its normal offset turned with the normal."""

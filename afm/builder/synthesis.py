@@ -80,6 +80,10 @@ FIT_STEP = 0.02  # converged when the next round would change the move by less (
 FIT_PROGRESS = 0.02  # a round that lowers the best cost by less than this fraction makes none
 FIT_STALE = 3  # rounds without progress that end the fit
 FIT_TRUST = 1.0  # the step damping after a first failed round (x4 after each further one)
+# Newton steps a key's fit may spend: a sample key takes at most 55, but past the top of the
+# lower lip's range a finer lattice buckles and its rounds do not converge, each spending its
+# solve's whole budget (430-910 steps a key on the lattices of 8,000-60,000-vertex heads).
+FIT_STEP_BUDGET = 150
 MIN_SHARE = 1.0 / 3.0  # of the requested reference value
 MIN_GAIN = 0.15  # a key up the range must move the point this much further than the last
 JAW_PROBE = {"open": 0.02, "thrust": 0.01, "shift": 0.01}  # radians, fractions of MW0
@@ -166,9 +170,15 @@ class Synthesizer:
     ) -> None:
         self.anatomy = anatomy
         # Simulating on a lattice, the teeth are checked against the full skin the target will
-        # be carried to: the lattice's coarser lips can cut a tooth the real ones clear.
+        # be carried to: the lattice's coarser lips can cut a tooth the real ones clear. Only
+        # the full skin's triangles within reach of the teeth and tongue are carried and tested
+        # (on a 60,000-vertex head, carrying and testing all of them took a third of the build).
         self.lattice = lattice
-        self.full_skin = full_skin
+        if lattice is not None:
+            self._near_mouth = _within_reach(full_skin, mouth or [], anatomy.fapu.MW0)
+            vertices, triangles = self._near_mouth
+            self._mouth_embedding = lattice.embedding.subset(vertices)
+            self._mouth_rest = full_skin.vertices[vertices].astype(np.float64)
         # Triangles folded or degenerate at rest: the inversion check passes over them.
         self.broken_triangles = (
             np.zeros(0, np.int64) if broken_triangles is None else broken_triangles
@@ -206,8 +216,8 @@ class Synthesizer:
         triangles = self.anatomy.skin.triangles
         if self.lattice is not None:
             rest = self.lattice.rest
-            skin = self.full_skin.vertices + self.lattice.embedding.carry(rest, skin - rest)
-            triangles = self.full_skin.triangles
+            skin = self._mouth_rest + self._mouth_embedding.carry(rest, skin - rest)
+            triangles = self._near_mouth[1]
         pairs = crossing_pairs(points, part.triangles, skin, triangles)
         return {(int(a), int(b)) for a, b in pairs}
 
@@ -334,13 +344,14 @@ class Synthesizer:
             miss = float(np.linalg.norm(target - start.move))
             cost = miss**2 + float(np.sum((damping @ start.amounts) ** 2))
             base = _Round(start.amounts, start.move, cost, start.field, start.nodes, start.stats)
-        best, trust, stale = None, 0.0, 0
+        best, trust, stale, spent = None, 0.0, 0, 0
         amounts = aim(model, base, trust)
         for _ in range(FIT_ROUNDS):
             field_ = self.solve(*_split(names, amounts), start=base.nodes)
             move = field_[vertex]
             miss = float(np.linalg.norm(target - move))
             cost = miss**2 + float(np.sum((damping @ amounts) ** 2))
+            spent += a.last_stats.steps
             if not a.last_stats.converged:
                 cost = np.inf  # a key only from an equilibrium, if any round reaches one
             this = _Round(amounts, move, cost, field_, a.last_nodes, a.last_stats)
@@ -356,7 +367,7 @@ class Synthesizer:
                 base, trust = this, trust / 4
             else:
                 trust = max(4 * trust, FIT_TRUST)
-            if stale >= FIT_STALE:
+            if stale >= FIT_STALE or spent >= FIT_STEP_BUDGET:
                 break
             amounts = aim(model, base, trust)
             if np.linalg.norm(model @ (amounts - base.amounts)) < FIT_STEP * length:
@@ -372,6 +383,27 @@ class Synthesizer:
         return Fit(
             muscles, jaw, field_, share, names, amounts, best.move, model, best.nodes, best.stats
         )
+
+
+#: How far from the teeth and tongue (at rest, x MW0) the full skin is tested against them: the
+#: jaw's widest opening moves the lower teeth about a third of MW0.
+MOUTH_REACH = 0.5
+
+
+def _within_reach(skin: Part, mouth: list[Part], mw0: float) -> tuple[np.ndarray, np.ndarray]:
+    """(vertices, triangles) of the skin's triangles with a corner within `MOUTH_REACH` x MW0 of
+    the teeth or tongue: the vertices (indices into the skin) and the triangles over them."""
+    if not mouth:
+        return np.zeros(0, np.int64), np.zeros((0, 3), np.int64)
+    from scipy.spatial import cKDTree
+
+    distance, _ = cKDTree(np.concatenate([p.vertices for p in mouth])).query(skin.vertices)
+    near = distance < MOUTH_REACH * mw0
+    triangles = skin.triangles[near[skin.triangles].any(axis=1)]
+    vertices = np.unique(triangles)
+    index = np.full(len(skin), -1, np.int64)
+    index[vertices] = np.arange(len(vertices))
+    return vertices, index[triangles]
 
 
 def _close_enough(move: np.ndarray, target: np.ndarray) -> bool:
