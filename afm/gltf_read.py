@@ -152,9 +152,9 @@ def _primitive(document, primitive, world, label, k, count, notes) -> Part | Non
         uvs = np.column_stack([st[:, 0], 1.0 - st[:, 1]])
     colors = None
     if "COLOR_0" in attributes:
-        linear = np.asarray(document.accessor(attributes["COLOR_0"]), np.float64)[:, :3]
-        if linear.dtype.kind != "f" or linear.max() > 1.0:  # not normalized: 0..1 expected
-            linear = linear / max(float(linear.max()), 1.0)
+        # floats, or normalized integers that the accessor already gives as 0..1
+        linear = np.clip(np.asarray(document.accessor(attributes["COLOR_0"]), np.float64), 0, 1)
+        linear = linear[:, :3]
         srgb = np.where(linear <= 0.0031308, 12.92 * linear, 1.055 * linear ** (1 / 2.4) - 0.055)
         colors = np.clip(np.round(srgb * 255), 0, 255).astype(np.uint8)
     material = _material(document, primitive.get("material"), notes, where)

@@ -137,7 +137,7 @@ def convert(source: str, target: str, v20_scaling: bool) -> None:
 
 def speech_options(command):
     """--voice, --rate, --liveliness and --seed: how `say` speaks (shared with ``afmplay --say``)."""
-    from fapstream.speech import DEFAULT_RATE, DEFAULT_VOICE, RATES
+    from fapstream.speech.engine import DEFAULT_RATE, DEFAULT_VOICE, RATES
 
     options = (
         click.option(
@@ -179,15 +179,21 @@ def read_text(text: str) -> str:
     return sys.stdin.read() if text == "-" else text
 
 
+def writable_folder(target: Path) -> None:
+    """A ClickException now, before any work, unless ``target``'s folder exists and can be
+    written to (``target`` itself may be a file or a folder to make)."""
+    folder = target.parent
+    if not folder.is_dir():
+        raise click.ClickException(f"{target}: the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise click.ClickException(f"{target}: cannot write into {folder} (permission denied)")
+
+
 def check_writable(path: Path) -> None:
-    """A ClickException now, before any work, if ``path`` cannot be written."""
-    folder = path.parent if str(path.parent) else Path(".")
+    """`writable_folder` for a file: also refused where ``path`` is a folder."""
     if path.is_dir():
         raise click.ClickException(f"{path}: is a folder")
-    if not folder.is_dir():
-        raise click.ClickException(f"{path}: the folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise click.ClickException(f"{path}: cannot write into {folder} (permission denied)")
+    writable_folder(path)
 
 
 @main.command(

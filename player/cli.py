@@ -18,7 +18,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from fapstream.cli import note_unknown, read_text, speech_options
+from fapstream.cli import note_unknown, read_text, speech_options, writable_folder
 from player.cameras import Camera, parse_camera
 from player.render import ANTI_ALIASING, RenderOptions
 from player.video import DEFAULT_PRESET, DEFAULT_QUALITY, PRESETS
@@ -90,15 +90,6 @@ def existing_file(path: Path, what: str) -> Path:
     if not os.access(path, os.R_OK):
         raise click.ClickException(f"{path}: cannot read this {what} file (permission denied)")
     return path
-
-
-def writable_folder(target: Path) -> None:
-    """A ClickException unless ``target``'s folder exists and can be written to."""
-    folder = target.parent
-    if not folder.is_dir():
-        raise click.ClickException(f"{target}: the folder {folder} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise click.ClickException(f"{target}: cannot write into {folder} (permission denied)")
 
 
 def load_model(path: Path):

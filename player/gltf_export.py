@@ -27,6 +27,7 @@ import numpy as np
 import fapstream
 from afm.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, Builder, pack
 from afm.model import AnimatableFaceModel, Part
+from afm.topology import vertex_normals
 from fapstream._atomic import atomic_output
 from fapstream.stream import FapStream
 from player import kernels
@@ -121,16 +122,10 @@ def _target_deltas(
 
 
 def _normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals (unit; +z where a vertex has no triangle)."""
-    v = vertices.astype(np.float64)
-    face = np.cross(
-        v[triangles[:, 1]] - v[triangles[:, 0]], v[triangles[:, 2]] - v[triangles[:, 0]]
-    )
-    out = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(out, triangles[:, k], face)
-    length = np.linalg.norm(out, axis=1, keepdims=True)
-    out = np.where(length > 0, out / np.where(length > 0, length, 1), [0.0, 0.0, 1.0])
+    """Unit vertex normals (`afm.topology.vertex_normals`); +z where a vertex has no triangle,
+    since glTF asks every normal to be of unit length."""
+    out = vertex_normals(vertices, triangles)
+    out[~np.any(out, axis=1)] = (0.0, 0.0, 1.0)
     return out.astype(np.float32)
 
 

@@ -17,6 +17,7 @@ from afm.builder.lattice import (
     simplify_inputs,
 )
 from afm.builder.synthesis import synthesize
+from afm.topology import edges
 
 
 @pytest.fixture(scope="module")
@@ -27,13 +28,6 @@ def head():
 @pytest.fixture(scope="module")
 def lattice(head):
     return simplify_inputs(head, 900)
-
-
-def edges_of(triangles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    edges = np.sort(
-        np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), 1
-    )
-    return np.unique(edges, axis=0, return_counts=True)
 
 
 def quality(x: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -53,7 +47,7 @@ def test_the_lattice_keeps_feature_points_and_stays_a_clean_surface(head, lattic
         if part == skin.name:
             lattice_index = simplified.fdps[name][1]
             assert np.array_equal(small.vertices[lattice_index], skin.vertices[index]), name
-    _, counts = edges_of(small.triangles)
+    _, counts = edges(small.triangles)
     assert counts.max() <= 2  # manifold: an edge has one triangle (a border) or two
     assert quality(small.vertices.astype(float), small.triangles).min() >= MIN_QUALITY - 1e-9
     # the symmetric head gives a symmetric lattice

@@ -21,10 +21,13 @@ each target to the full mesh:
 from __future__ import annotations
 
 import heapq
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit
+
+from afm.model import Displacement
+from afm.topology import edges, vertex_normals, weld
 
 #: Vertices near the lips and the lids are this many times dearer to remove (at the feature
 #: point, fading over `DETAIL_REACH` x MW0).
@@ -90,15 +93,10 @@ def _boundary_quadrics(vertices: np.ndarray, triangles: np.ndarray, quadric: np.
     np.add.at(quadric, edges[lone, 1], q)
 
 
-def _twins(x: np.ndarray) -> np.ndarray:
+def _twins(x: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """(V,) vertices that share their position with another (a seam, or lips that meet)."""
-    from scipy.spatial import cKDTree
-
-    scale = float(np.linalg.norm(np.ptp(x, axis=0))) or 1.0
-    pairs = cKDTree(x).query_pairs(1e-6 * scale, output_type="ndarray")
-    out = np.zeros(len(x), bool)
-    out[pairs.ravel()] = True
-    return out
+    group = weld(x, triangles).representative
+    return np.bincount(group, minlength=len(x))[group] > 1
 
 
 def mirror_vertices(x: np.ndarray, tolerance: float = 1e-5) -> np.ndarray:
@@ -116,10 +114,7 @@ def mirror_vertices(x: np.ndarray, tolerance: float = 1e-5) -> np.ndarray:
 
 
 def _boundary_vertices(triangles: np.ndarray, n: int) -> np.ndarray:
-    edges = np.sort(
-        np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]]), axis=1
-    )
-    unique, counts = np.unique(edges, axis=0, return_counts=True)
+    unique, counts = edges(triangles)
     out = np.zeros(n, bool)
     out[unique[counts != 2].ravel()] = True  # boundary (1) and non-manifold (>2) edges
     return out
@@ -149,7 +144,7 @@ def simplify(
     boundary = _boundary_vertices(tris, n)
     # A boundary vertex slides along its boundary, unless it has a twin (a seam, or the other
     # lip of a closed mouth), whose copy must stay where it is.
-    fixed = np.asarray(locked, bool) | (boundary & _twins(x))
+    fixed = np.asarray(locked, bool) | (boundary & _twins(x, tris))
     quadric = _quadrics(x, tris)
     _boundary_quadrics(x, tris, quadric)
     mirror = mirror_vertices(x)
@@ -434,17 +429,6 @@ def detail_weights(
     return weight
 
 
-def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
-    v = np.asarray(vertices, np.float64)
-    face = np.cross(
-        v[triangles[:, 1]] - v[triangles[:, 0]], v[triangles[:, 2]] - v[triangles[:, 0]]
-    )
-    out = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(out, triangles[:, k], face)
-    return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-30)
-
-
 @dataclass(frozen=True)
 class Embedding:
     """Full-mesh vertices in the lattice: triangle (V,), barycentric weights (V, 3), and the
@@ -597,10 +581,10 @@ def _closest_on_triangle(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
     done = np.zeros(len(p), bool)
 
     def settle(mask, weights):
-        nonlocal done
+        """The first region test a point passes decides its weights."""
         mask = mask & ~done
-        w[mask] = weights[mask] if weights.ndim == 2 else weights
-        done |= mask
+        w[mask] = weights[mask]
+        done[mask] = True
 
     one = np.ones(len(p))
     zero = np.zeros(len(p))
@@ -654,10 +638,6 @@ class Lattice:
 
     def carry(self, target, threshold: float):
         """``target`` (a `MorphTarget` or `MorphKey` of the lattice model) on the full skin."""
-        from dataclasses import replace
-
-        from afm.model import Displacement
-
         displacements = dict(target.displacements)
         on_lattice = displacements.get(self.skin_name)
         if on_lattice is not None:

@@ -257,11 +257,6 @@ def voices() -> list[Voice]:
     return sorted(out, key=lambda v: v.language)
 
 
-def engine_name() -> str:
-    with _Session() as (lib, _):
-        return "espeak-ng " + lib.espeak_Info(None).decode()
-
-
 def synthesize(
     text: str, voice: str = DEFAULT_VOICE, words_per_minute: int = DEFAULT_RATE
 ) -> Utterance:

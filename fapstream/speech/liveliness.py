@@ -7,7 +7,6 @@ All are random but reproducible: they take a `numpy.random.Generator` made from 
 from __future__ import annotations
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
 
 #: Seconds from one blink to the next (people at rest blink every few seconds).
 BLINK_INTERVAL = (2.0, 6.0)
@@ -86,6 +85,8 @@ def eyelids(
 
 def head_motion(n: int, fps: float, rng: np.random.Generator) -> dict[int, np.ndarray]:
     """FAPs 48-50 for ``n`` frames: low-pass filtered noise, peaking at `HEAD_AMPLITUDE`."""
+    from scipy.ndimage import gaussian_filter1d  # here: `fapstream` starts without scipy
+
     t = np.arange(n) / fps
     fade = np.minimum(1.0, np.minimum(t, t[-1] - t) / HEAD_FADE) if n > 1 else np.zeros(n)
     fade = np.sin(0.5 * np.pi * fade) ** 2
