@@ -38,6 +38,10 @@ LAZY_COMMANDS = {
         "player.anatomy_picture:command",
         "Picture the anatomical model (skin layers, muscles, jaw) of a mesh.",
     ),
+    "points": (
+        "player.points_picture:command",
+        "Picture a mesh's feature points, labelled, to check an FDP file.",
+    ),
 }
 
 

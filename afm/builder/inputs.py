@@ -2,9 +2,9 @@
 
 The skin is the connected surface that holds FDP 2.1 (paper 3.1). Other pieces (eyes, teeth, a
 tongue, in the same file or given with ``--part``) become parts of their own, with a role from
-the feature points they hold (3.5 -> left eye, 9.11 -> lower teeth, 6.x -> tongue) or from their
-name. A skin part that holds several connected pieces is split, so that an eyeball modelled in
-the same object as the face still turns as an eyeball.
+the feature points they hold (3.5 -> left eye, 9.11 -> lower teeth, 6.x -> tongue), their name or
+where they are (`afm.builder.pieces`). A skin part that holds several connected pieces is split,
+so that an eyeball or the teeth modelled in the same object as the face still move as such.
 """
 
 from __future__ import annotations
@@ -15,23 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
+from afm.builder.pieces import assign_roles
 from afm.errors import FDPError, MeshError
 from afm.fapu import Fapu, measure_fapu
 from afm.fdp import read_fdp, resolve_fdps
 from afm.mesh import ImportedMesh, read_mesh
-from afm.model import ROLES, Part
+from afm.model import Part
 from afm.topology import components
-
-# Feature points that say what a part is.
-_ROLE_POINTS = (
-    ("3.5", "eye_l"),
-    ("3.6", "eye_r"),
-    ("9.11", "teeth_lower"),
-    ("9.10", "teeth_upper"),
-    ("9.9", "teeth_upper"),
-    ("6.1", "tongue"),
-    ("6.2", "tongue"),
-)
 
 
 @dataclass
@@ -100,7 +90,8 @@ def load_inputs(
     if "2.1" not in resolved.fdps:
         raise FDPError("feature point 2.1 (the chin) is needed: it marks the skin", str(fdp_path))
     parts, fdps, notes = _split_skin(parts, resolved.fdps)
-    _assign_roles(parts, fdps)
+    parts, fdps, found = assign_roles(parts, fdps)
+    notes += found
     skin = next(p for p in parts.values() if p.role == "skin")
     problems = skin_problems(
         skin, {n: i for n, (p, i) in fdps.items() if p == skin.name}, mesh_path
@@ -262,19 +253,3 @@ def _split_skin(parts: dict[str, Part], fdps: dict[str, tuple[str, int]]):
             out[name] = other
     fdps = {n: (remap[i] if p == skin_name else (p, i)) for n, (p, i) in fdps.items()}
     return out, fdps, notes
-
-
-def _assign_roles(parts: dict[str, Part], fdps: dict[str, tuple[str, int]]) -> None:
-    taken = {p.role for p in parts.values()}
-    for point, role in _ROLE_POINTS:
-        if point in fdps and role not in taken:
-            name = fdps[point][0]
-            if parts[name].role in ("other", ""):
-                parts[name].role = role
-                taken.add(role)
-    for name, part in parts.items():
-        if part.role == "other" and name in ROLES and name not in taken:
-            part.role = name
-            taken.add(name)
-    if sum(p.role == "skin" for p in parts.values()) != 1:
-        raise MeshError("exactly one part must be the skin (the one holding 2.1)")
