@@ -140,18 +140,13 @@ def test_targets_do_not_turn_triangles_or_enter_bone_or_eyes(build):
 
 
 def test_a_direction_that_only_guide_forces_move_is_left_out():
-    # On our head the orbicularis oris pulls a lip corner inwards only so far: further up FAP 6's
-    # negative range the fit moves it with the guide forces alone, and that is not the anatomy
-    # performing it; the key is left out, the ones the muscle makes are kept.
+    # On our head the orbicularis oris does not pull a lip corner inwards: the fit moves it with
+    # the guide forces alone, and that is not the anatomy performing FAP 6 negative.
     model, report = head_build()
-    inward = [k for k in report.keys if k.fap == 6 and k.sign < 0]
-    refused = [k for k in inward if "guide forces alone" in k.reason]
-    assert refused and all(not k.supported for k in refused)
-    assert all(not any(k.muscles.values()) and not k.jaw for k in refused)
-    made = [k for k in inward if k.supported]
-    assert all(k.muscles.get("orbicularis_oris", 0) > 0 for k in made)
-    kept = sorted(k.reference for k in model.fap_targets[6])
-    assert kept == sorted(k.reference for k in report.keys if k.fap == 6 and k.supported)
+    (inward,) = [k for k in report.keys if k.fap == 6 and k.sign < 0]
+    assert not inward.supported and "guide forces alone" in inward.reason
+    assert not any(inward.muscles.values()) and not inward.jaw
+    assert model.fap_targets[6] and all(k.reference > 0 for k in model.fap_targets[6])
 
 
 def test_the_report_counts_each_targets_solves_and_steps():

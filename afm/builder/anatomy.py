@@ -573,16 +573,8 @@ def build_anatomy(
         free &= ~jaw.columns
     for name in (M.EYELID_MUSCLES | {"orbicularis_oris"}) & set(zone):
         free[zone[name]] = True
-    # Thin tissue (lips, lids, the nose's wings, the ears) has no bone within it. The mucosa of
-    # the palate and of the mouth's floor and gums is thin as well, but lies on bone: on an
-    # artist's head whose mouth is a thin-walled bag (MakeHuman's), freeing it let the opening
-    # jaw drag the roof of the mouth down over the upper teeth and the floor through the lower.
-    bound_mucosa = np.zeros(layers.n_columns, dtype=bool)
-    if jaw is not None:
-        bound_mucosa = layers.cavity & (palate | jaw.columns)
-        if "orbicularis_oris" in zone:
-            bound_mucosa[zone["orbicularis_oris"]] = False
-    free |= layers.thin & ~bound_mucosa
+    # Thin tissue (lips, lids, the nose's wings, the ears) has no bone within it.
+    free |= layers.thin
     tied = ~free
     bone = np.zeros(layers.n_columns, dtype=np.int64)
     if jaw is not None:
