@@ -1,15 +1,17 @@
 """Frames of the README's main command, and of a real stream, as the player draws them.
 
-    python samples/make_frame_sheet.py
+    python samples/make_frame_sheet.py [--model samples/makehuman/face.afm --out docs/makehuman]
 
 Writes docs/frame.png (frame 15 of `afmplay samples/face.afm samples/speech.fap`, as the README's
 main command renders it), docs/frames-speech.png (24 frames of that video, evenly spread) and,
 when the shared corpus is present, docs/frames-corpus.png (12 frames of an Xface stream). The
-frames come from `afmplay --frames-dir`, so they are the video's own.
+frames come from `afmplay --frames-dir`, so they are the video's own. With ``--model``, the same
+of another model, into ``--out``.
 """
 
 from __future__ import annotations
 
+import argparse
 import subprocess
 import sys
 import tempfile
@@ -23,8 +25,8 @@ README_FRAME = 15  # 0.6 s: "Hello", the mouth open
 TILE = (320, 240)
 
 
-def frames_of(stream: Path, folder: Path) -> list[Path]:
-    command = ["afmplay", str(ROOT / "samples" / "face.afm"), str(stream), "--frames-dir"]
+def frames_of(model: Path, stream: Path, folder: Path) -> list[Path]:
+    command = ["afmplay", str(model), str(stream), "--frames-dir"]
     subprocess.run([*command, str(folder)], check=True, stdout=subprocess.DEVNULL)
     return sorted(folder.glob("*.png"))
 
@@ -46,18 +48,22 @@ def sheet(frames: list[Path], count: int, columns: int, fps: float) -> Image.Ima
 
 
 def main() -> None:
-    docs = ROOT / "docs"
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--model", type=Path, default=ROOT / "samples" / "face.afm")
+    parser.add_argument("--out", type=Path, default=ROOT / "docs", help="folder of the pictures")
+    args = parser.parse_args()
+    name = lambda stem: args.out / f"{stem}.png"  # noqa: E731
     with tempfile.TemporaryDirectory() as scratch:
-        speech = frames_of(ROOT / "samples" / "speech.fap", Path(scratch) / "speech")
-        Image.open(speech[README_FRAME]).save(docs / "frame.png", optimize=True)
-        sheet(speech, 24, 6, 25.0).quantize(256).save(docs / "frames-speech.png", optimize=True)
-        print(f"wrote {docs / 'frame.png'} and {docs / 'frames-speech.png'}")
+        speech = frames_of(args.model, ROOT / "samples" / "speech.fap", Path(scratch) / "speech")
+        Image.open(speech[README_FRAME]).save(name("frame"), optimize=True)
+        sheet(speech, 24, 6, 25.0).quantize(256).save(name("frames-speech"), optimize=True)
+        print(f"wrote {name('frame')} and {name('frames-speech')}")
         if CORPUS_STREAM.exists():
-            corpus = frames_of(CORPUS_STREAM, Path(scratch) / "corpus")
-            sheet(corpus, 12, 6, 25.0).quantize(256).save(docs / "frames-corpus.png", optimize=True)
-            print(f"wrote {docs / 'frames-corpus.png'}")
+            corpus = frames_of(args.model, CORPUS_STREAM, Path(scratch) / "corpus")
+            sheet(corpus, 12, 6, 25.0).quantize(256).save(name("frames-corpus"), optimize=True)
+            print(f"wrote {name('frames-corpus')}")
         else:
-            print(f"no {CORPUS_STREAM}: docs/frames-corpus.png left as it is", file=sys.stderr)
+            print(f"no {CORPUS_STREAM}: {name('frames-corpus')} left as it is", file=sys.stderr)
 
 
 if __name__ == "__main__":
