@@ -107,3 +107,20 @@ def test_the_makehuman_model_is_built_from_the_committed_head(head):
     assert all(any(k.reference > 0 for k in model.fap_targets[n]) for n in (19, 20))
     assert {c.fap for c in model.rigid} >= {23, 24, 25, 26}
     assert len(model.visemes) == 14 and len(model.expressions) == 6
+
+
+@pytest.mark.skipif(not WHEEL.exists(), reason=f"needs the anny wheel in {WHEEL.parent}")
+def test_the_fidelity_bench_compares_every_action_with_the_artists_unit(capsys):
+    sys.path.insert(0, str(ROOT / "bench"))
+    import bench_fidelity
+
+    assert bench_fidelity.main(["--wheel", str(WHEEL)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    rows = [line.split() for line in lines[1 : 1 + len(bench_fidelity.ACTIONS)]]
+    assert len(rows) == len(bench_fidelity.ACTIONS) >= 15
+    measured = {row[0]: float(row[2]) for row in rows if row[2] != "-"}
+    assert len(measured) >= 15
+    # every action we perform goes the artist's way (the target, 0.8 each, is not reached yet:
+    # docs/makehuman/fidelity.md)
+    assert all(c > 0.1 for c in measured.values()), measured
+    assert measured["jawOpen"] > 0.4 and measured["mouthFrownLeft"] > 0.7
