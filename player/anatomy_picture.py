@@ -13,13 +13,14 @@ from pathlib import Path
 import click
 import numpy as np
 
+from player.picture import png_and_size, save
+
 LAYER_COLORS = ((0.95, 0.75, 0.6), (0.9, 0.45, 0.35), (0.75, 0.2, 0.25), (0.85, 0.85, 0.8))
 
 
 def anatomy_picture(anatomy, path: str | Path, size: tuple[int, int] = (1400, 700)) -> None:
     """Render ``anatomy`` (an `afm.builder.Anatomy`) to a PNG at ``path``."""
     from player import backend
-    from player.video import write_png
 
     backend.use_backend()
     import pyvista as pv
@@ -114,10 +115,7 @@ def anatomy_picture(anatomy, path: str | Path, size: tuple[int, int] = (1400, 70
         (centre[0], centre[1] - 0.1 * extent, centre[2]),
         (0.0, 1.0, 0.0),
     ]
-    plotter.render()
-    image = plotter.screenshot(return_img=True)
-    plotter.close()
-    write_png(path, image[:, :, :3])
+    save(plotter, path)
 
 
 @click.command("anatomy")
@@ -140,12 +138,7 @@ def command(mesh: str, fdp_file: str, output: str, size: str, allow_missing: boo
     from afm.builder.inputs import load_inputs
     from afm.cli import user_errors
 
-    if not output.lower().endswith(".png"):
-        raise click.BadParameter("the picture is written as PNG", param_hint="-o")
-    try:
-        width, height = (int(v) for v in size.lower().split("x"))
-    except ValueError:
-        raise click.BadParameter(f"expected WxH, got {size!r}", param_hint="--size") from None
+    width, height = png_and_size(output, size)
     with user_errors():
         anatomy = load_inputs(mesh, fdp_file).anatomy(allow_missing=allow_missing)
     anatomy_picture(anatomy, output, (width, height))

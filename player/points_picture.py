@@ -13,6 +13,8 @@ from pathlib import Path
 import click
 import numpy as np
 
+from player.picture import png_and_size, save
+
 GROUP_COLOURS = {
     "2": (1.0, 0.35, 0.3),
     "3": (0.3, 0.8, 1.0),
@@ -30,7 +32,6 @@ GROUP_COLOURS = {
 def points_picture(inputs, path: str | Path, size: tuple[int, int] = (1600, 900)) -> None:
     """Render the feature points of ``inputs`` (`afm.builder.inputs.BuildInputs`) to a PNG."""
     from player import backend
-    from player.video import write_png
 
     backend.use_backend()
     import pyvista as pv
@@ -81,10 +82,7 @@ def points_picture(inputs, path: str | Path, size: tuple[int, int] = (1600, 900)
             look[2] = centre[2] - 0.1 * extent
         eye = look + 2.0 * extent * np.asarray(direction) / np.linalg.norm(direction)
         plotter.camera_position = [tuple(eye), tuple(look), (0.0, 1.0, 0.0)]
-    plotter.render()
-    image = plotter.screenshot(return_img=True)
-    plotter.close()
-    write_png(path, image[:, :, :3])
+    save(plotter, path)
 
 
 @click.command("points")
@@ -103,12 +101,7 @@ def command(mesh: str, fdp_file: str, output: str, size: str) -> None:
     from afm.builder.inputs import load_inputs
     from afm.cli import user_errors
 
-    if not output.lower().endswith(".png"):
-        raise click.BadParameter("the picture is written as PNG", param_hint="-o")
-    try:
-        width, height = (int(v) for v in size.lower().split("x"))
-    except ValueError:
-        raise click.BadParameter(f"expected WxH, got {size!r}", param_hint="--size") from None
+    width, height = png_and_size(output, size)
     with user_errors():
         inputs = load_inputs(mesh, fdp_file)
     points_picture(inputs, output, (width, height))
