@@ -1,15 +1,15 @@
 """The line-by-line decoder of the text .fap format: one frame at a time, in constant memory.
 
 This is the reference decoder. It reads every real-world variant (see `Variant`), decides the
-file's layout from what it sees, and reports every problem with its line. `_fast` is a vectorised
-reader for whole files that must give the same result, and falls back on this one whenever a file
-is anything but clean.
+file's layout from what it sees, and reports every problem with its line. `_kernel` decodes runs of
+clean frames much faster and must give the same result; `_engine` hands it every run it can take
+and this decoder everything else.
 """
 
 from __future__ import annotations
 
 import re
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,42 +29,35 @@ _FLAGS = frozenset(("0", "1"))
 # Token counts of FAP 1 and FAP 2 in each layout of the value line.
 HIGH_LEVEL_COUNTS = {"standard": (4, 6), "compact": (1, 1)}
 
-_NUMERIC_BYTES = b"0123456789+- \t\r\n"
-_LONE_SIGNS = tuple(bytes((sign, after)) for sign in b"+-" for after in b" \t\r\n+-")
 _INT32 = np.iinfo(np.int32)
 _MASK_CACHE_SIZE = 64
+_DIGITS = frozenset("0123456789")
+
+#: Frame numbers and the header's frame count are whole numbers from 0 to this (int64).
+MAX_FRAME_NUMBER = 2**63 - 1
+# Python refuses to convert integer strings of more than 4,300 digits; nothing here needs more than
+# 19, so a longer number is refused before it is converted.
+_MAX_DIGITS = 19
 
 
-def _has_lone_sign(raw: bytes) -> bool:
-    """Whether a ``+`` or ``-`` is not directly followed by a digit."""
-    if raw.endswith((b"+", b"-")):
-        return True
-    if len(raw) < 4096:
-        return any(pair in raw for pair in _LONE_SIGNS)
-    codes = np.frombuffer(raw, np.uint8)
-    sign = codes[:-1] == ord("-")
-    if b"+" in raw:
-        sign |= codes[:-1] == ord("+")
-    not_digit = (codes[1:] - ord("0")) > 9  # uint8: anything below '0' wraps round to > 9
-    return bool((sign & not_digit).any())
+def significant_digits(token: str) -> int:
+    """How many digits a whole-number token has, without its sign and leading zeros."""
+    return len(token.lstrip("+-").lstrip("0"))
 
 
-def parse_integers(text: str) -> np.ndarray | None:
-    """The blank-separated whole numbers in ``text`` as int64, or ``None`` if anything else is there.
+def shown(token: str) -> str:
+    """A token as an error message quotes it: a 5,000-digit number is not printed whole."""
+    if len(token) <= 24:
+        return repr(token)
+    return f"{token[:12]!r}... ({len(token)} characters)"
 
-    Only ASCII digits, a sign directly before a digit, and blanks are accepted: numpy's own parser
-    is lenient in ways a decoder must not be (it reads a lone ``-`` as 0).
-    """
-    try:
-        raw = text.encode("ascii")
-    except UnicodeEncodeError:
-        return None
-    if raw.translate(None, _NUMERIC_BYTES) or _has_lone_sign(raw):
-        return None
-    try:
-        return np.fromstring(text, dtype=np.int64, sep=" ")
-    except ValueError:
-        return None
+
+def scale_v20(value: int) -> int:
+    """``value / 20`` rounded half to even, exactly (VREng's version 2.0 convention)."""
+    quotient, remainder = divmod(value, 20)
+    if remainder > 10 or (remainder == 10 and quotient % 2):
+        quotient += 1
+    return quotient
 
 
 @dataclass(frozen=True)
@@ -135,7 +128,7 @@ def parse_header(tokens: list[str], line: int, filename: str | None) -> tuple[He
         float(version)
     except ValueError:
         raise FapFormatError(
-            f"header: version must be a number such as 2.1, found {version!r}", filename, line
+            f"header: version must be a number such as 2.1, found {shown(version)}", filename, line
         ) from None
     try:
         fps = float(fps_token)
@@ -143,11 +136,18 @@ def parse_header(tokens: list[str], line: int, filename: str | None) -> tuple[He
         fps = float("nan")
     if not np.isfinite(fps) or fps <= 0:
         raise FapFormatError(
-            f"header: frame rate must be a positive number, found {fps_token!r}", filename, line
+            f"header: frame rate must be a positive number, found {shown(fps_token)}",
+            filename,
+            line,
         )
-    if not _INTEGER.fullmatch(frames_token) or int(frames_token) < 0:
+    if (
+        not _INTEGER.fullmatch(frames_token)
+        or significant_digits(frames_token) > _MAX_DIGITS
+        or not 0 <= int(frames_token) <= MAX_FRAME_NUMBER
+    ):
         raise FapFormatError(
-            f"header: number of frames must be a whole number >= 0, found {frames_token!r}",
+            f"header: number of frames must be a whole number from 0 to {MAX_FRAME_NUMBER}, "
+            f"found {shown(frames_token)}",
             filename,
             line,
         )
@@ -162,10 +162,10 @@ def parse_header(tokens: list[str], line: int, filename: str | None) -> tuple[He
 class LineDecoder:
     """Decodes the lines of a .fap file one at a time.
 
-    Feed it ``(line number, raw line)`` pairs with `feed`; it returns a `Frame` when a value line
-    completes one. Call `finish` at the end. An error raises `FapFormatError` at once, unless
-    ``collect_errors`` is set: then it goes to ``report`` like every other problem, the broken frame
-    is skipped and decoding carries on (that is what `validate` does).
+    Feed it each line with its number and its line end with `feed`; it returns a `Frame` when a
+    value line completes one. Call `finish` at the end. An error raises `FapFormatError` at once,
+    unless ``collect_errors`` is set: then it goes to ``report`` like every other problem, the
+    broken frame is skipped and decoding carries on (that is what `validate` does).
     """
 
     def __init__(
@@ -189,8 +189,8 @@ class LineDecoder:
         self._pending: tuple[MaskInfo, int] | None = None  # the mask line and its line number
         self._masks: dict[str, MaskInfo] = {}  # real files repeat one mask line: parse it once
         self._skip_value_line = False
-        self._previous_number: int | None = None
-        self._frames = 0
+        self.previous_number: int | None = None  # of the last frame decoded
+        self.frames = 0  # decoded so far
         self.seen_content = False
 
     # -- problems --------------------------------------------------------------------------------
@@ -209,12 +209,39 @@ class LineDecoder:
 
     # -- lines -----------------------------------------------------------------------------------
 
-    def feed(self, number: int, raw: str) -> Frame | None:
-        if raw.endswith("\r"):
-            raw = raw[:-1]
-            if not self.variant.crlf:
-                self.variant.crlf = True
-                self._deviation("CRLF line ends", number)
+    @property
+    def at_frame_boundary(self) -> bool:
+        """Whether the next line starts a frame: after the header, and no mask line is waiting."""
+        return self.seen_content and self._pending is None and not self._skip_value_line
+
+    @property
+    def scales_v20(self) -> bool:
+        """Whether low-level values are divided by 20 (asked for, and the header says 2.0)."""
+        return self.v20_scaling and self.header is not None and float(self.header.version) == 2.0
+
+    def feed(self, number: int, raw: str, end: str = "\n") -> Frame | None:
+        """Decode line ``number``; ``end`` is its line end (``""`` for a last line without one)."""
+        if end == "\r\n" and not self.variant.crlf:
+            self.variant.crlf = True
+            self._deviation("CRLF line ends", number)
+        elif end == "\r" and not self.variant.cr:
+            self.variant.cr = True
+            self._deviation("CR line ends (old Mac)", number)
+        frame = self._line(number, raw)
+        if end == "" and raw[-1:] in _DIGITS and "#" not in raw:
+            # A last line with no line end, stopping on a digit: the file may have been cut inside
+            # its last number, which then reads as a shorter one.
+            self._report(
+                Problem(
+                    "error" if self.strict else "warning",
+                    "the file ends inside a number, with no line end: is it cut short?",
+                    self.filename,
+                    number,
+                )
+            )
+        return frame
+
+    def _line(self, number: int, raw: str) -> Frame | None:
         if number == 1 and raw.startswith("\ufeff"):
             raw = raw[1:]
             self.variant.bom = True
@@ -271,7 +298,7 @@ class LineDecoder:
             return None
         bad = next((t for t in tokens if t not in _FLAGS), None)
         if bad is not None:
-            self._error(f"mask flags must be 0 or 1, found {bad!r}", number)
+            self._error(f"mask flags must be 0 or 1, found {shown(bad)}", number)
             return None
         if len(tokens) == NUM_FAPS + 1:
             if self.variant.mask_flags != NUM_FAPS + 1:
@@ -291,57 +318,68 @@ class LineDecoder:
     def _value_line(self, text: str, number: int) -> Frame | None:
         info, _ = self._pending
         self._pending = None
-        numbers = parse_integers(text)
-        if numbers is None or not self._count_fits(info, len(numbers), number):
-            # Slow path, only for lines that are not plain integers: say exactly what is wrong.
-            tokens = text.split()
-            if not self._count_fits(info, len(tokens), number):
-                return None
-            numbers = self._numbers(tokens, number)
-            if numbers is None:
-                return None
-        frame_number = int(numbers[0])
-        if self._previous_number is not None and frame_number <= self._previous_number:
+        tokens = text.split()
+        if not self._count_fits(info, len(tokens), number):
+            return None
+        numbers = self._numbers(tokens, number)
+        if numbers is None:
+            return None
+        frame_number = numbers[0]
+        if not 0 <= frame_number <= MAX_FRAME_NUMBER:
             self._error(
-                f"frame number {frame_number} does not follow frame {self._previous_number}", number
+                f"frame number must be a whole number from 0 to {MAX_FRAME_NUMBER}, "
+                f"found {shown(tokens[0])}",
+                number,
             )
             return None
-        if self._previous_number is None:
+        if self.previous_number is not None and frame_number <= self.previous_number:
+            self._error(
+                f"frame number {frame_number} does not follow frame {self.previous_number}", number
+            )
+            return None
+        if self.previous_number is None:
             self.variant.first_frame_number = frame_number
             if frame_number != 0:
                 self._deviation(f"frame numbers start at {frame_number}, not 0", number)
-        elif frame_number != self._previous_number + 1:
+        elif frame_number != self.previous_number + 1:
             self.variant.skipped_frames += 1
             self._deviation(
-                f"frame {frame_number} follows frame {self._previous_number}: frames skipped",
+                f"frame {frame_number} follows frame {self.previous_number}: frames skipped",
                 number,
             )
-        viseme = np.zeros(4, np.int32)
-        expression = np.zeros(6, np.int32)
+        viseme = expression = None
         at = 1
         if info.has_viseme or info.has_expression:
             width_v, width_e = HIGH_LEVEL_COUNTS[self.layout]
             if info.has_viseme:
-                viseme[:] = viseme_record([int(x) for x in numbers[at : at + width_v]])
+                viseme = viseme_record(numbers[at : at + width_v])
                 at += width_v
             if info.has_expression:
-                expression[:] = expression_record([int(x) for x in numbers[at : at + width_e]])
+                expression = expression_record(numbers[at : at + width_e])
                 at += width_e
+            # Checked as Python integers, before they go into int32 arrays.
             if not self._high_level_valid(viseme, expression, number):
                 return None
         low = numbers[at:]
-        if self.v20_scaling and self.header is not None and float(self.header.version) == 2.0:
+        if self.scales_v20:
             # VREng's convention for version 2.0 files: every low-level value is 20 times too big.
-            low = np.round(np.asarray(low, np.float64) / 20.0)
+            low = [scale_v20(value) for value in low]
             self.variant.version_scaled = True
-        if len(low) and (min(low) < _INT32.min or max(low) > _INT32.max):
+        if low and (min(low) < _INT32.min or max(low) > _INT32.max):
             self._error("a FAP value does not fit in 32 bits", number)
             return None
         values = np.zeros(NUM_FAPS, np.int32)
         values[info.columns] = low
-        self._previous_number = frame_number
-        self._frames += 1
-        return Frame(frame_number, info.mask, values, viseme, expression, number)
+        self.previous_number = frame_number
+        self.frames += 1
+        return Frame(
+            frame_number,
+            info.mask,
+            values,
+            np.array(viseme or (0, 0, 0, 0), np.int32),
+            np.array(expression or (0, 0, 0, 0, 0, 0), np.int32),
+            number,
+        )
 
     def _count_fits(self, info: MaskInfo, found: int, number: int) -> bool:
         """Whether a value line of ``found`` numbers fits the mask; decides the FAP 1/2 layout.
@@ -376,43 +414,50 @@ class LineDecoder:
         return False
 
     def _numbers(self, tokens: list[str], number: int) -> list[int] | None:
-        """The tokens as numbers; decimals (which Xface would accept) are rounded, with a deviation."""
+        """The tokens as numbers; decimals (which Xface would accept) are rounded, with a deviation.
+
+        A number too long for any field (a frame number fits in 64 bits, a value in 32) is refused
+        here, before Python is asked to convert it.
+        """
         numbers = []
         for position, token in enumerate(tokens):
+            what = "frame number" if position == 0 else f"value {position}"
             if _INTEGER.fullmatch(token):
+                if significant_digits(token) > _MAX_DIGITS:
+                    bits = 64 if position == 0 else 32
+                    self._error(f"{what}: {shown(token)} does not fit in {bits} bits", number)
+                    return None
                 numbers.append(int(token))
                 continue
             if position > 0 and _DECIMAL.fullmatch(token):
                 if not self.variant.decimal_values:
                     self.variant.decimal_values = True
                     self._deviation("decimal FAP values (rounded to whole FAP units)", number)
-                numbers.append(round(float(token)))
+                value = float(token)
+                if not abs(value) < 2**63:  # also refuses inf, from more than 308 digits
+                    self._error(f"{what}: {shown(token)} does not fit in 32 bits", number)
+                    return None
+                numbers.append(round(value))
                 continue
-            what = "frame number" if position == 0 else f"value {position}"
-            self._error(f"{what}: expected a whole number, found {token!r}", number)
+            self._error(f"{what}: expected a whole number, found {shown(token)}", number)
             return None
         return numbers
 
-    def _high_level_valid(self, viseme: np.ndarray, expression: np.ndarray, number: int) -> bool:
-        checks = (
-            (viseme[0], MAX_VISEME, "viseme_select1"),
-            (viseme[1], MAX_VISEME, "viseme_select2"),
-            (viseme[2], MAX_BLEND, "viseme_blend"),
-            (viseme[3], 1, "viseme_def"),
-            (expression[0], MAX_EXPRESSION, "expression_select1"),
-            (expression[1], MAX_INTENSITY, "expression_intensity1"),
-            (expression[2], MAX_EXPRESSION, "expression_select2"),
-            (expression[3], MAX_INTENSITY, "expression_intensity2"),
-            (expression[4], 1, "init_face"),
-            (expression[5], 1, "expression_def"),
-        )
+    def _high_level_valid(
+        self, viseme: list[int] | None, expression: list[int] | None, number: int
+    ) -> bool:
+        checks = []
+        if viseme is not None:
+            checks += zip(viseme, _VISEME_TOPS, _VISEME_NAMES, strict=True)
+        if expression is not None:
+            checks += zip(expression, _EXPRESSION_TOPS, _EXPRESSION_NAMES, strict=True)
         for value, top, name in checks:
             if not 0 <= value <= top:
                 self._error(f"{name} must be in 0..{top}, found {value}", number)
                 return False
         return True
 
-    def finish(self, last_line: int) -> None:
+    def finish(self) -> None:
         if not self.seen_content:
             self._report(Problem("error", "empty file: no header and no frames", self.filename))
             return
@@ -422,27 +467,40 @@ class LineDecoder:
             )
             self._pending = None
         declared = self.variant.header_frame_count
-        if declared is not None and declared != self._frames:
+        if declared is not None and declared != self.frames:
             span = (
                 None
-                if self._previous_number is None
-                else self._previous_number - self.variant.first_frame_number + 1
+                if self.previous_number is None
+                else self.previous_number - self.variant.first_frame_number + 1
             )
             if declared != span:
                 self._report(
                     Problem(
                         "error" if self.strict else "warning",
-                        f"header says {declared} frames, the file has {self._frames}",
+                        f"header says {declared} frames, the file has {self.frames}",
                         self.filename,
                         self.header.line if self.header else None,
                     )
                 )
 
 
+_VISEME_TOPS = (MAX_VISEME, MAX_VISEME, MAX_BLEND, 1)
+_VISEME_NAMES = ("viseme_select1", "viseme_select2", "viseme_blend", "viseme_def")
+_EXPRESSION_TOPS = (MAX_EXPRESSION, MAX_INTENSITY, MAX_EXPRESSION, MAX_INTENSITY, 1, 1)
+_EXPRESSION_NAMES = (
+    "expression_select1",
+    "expression_intensity1",
+    "expression_select2",
+    "expression_intensity2",
+    "init_face",
+    "expression_def",
+)
+
+
 def viseme_record(numbers: list[int]) -> list[int]:
     """FAP 1 as (select1, select2, blend, def), from 4 values or from the 1-value variants."""
     if len(numbers) == 4:
-        return numbers
+        return list(numbers)
     (code,) = numbers
     if code >= 100000:
         # Xface's disabled pre-encoding: (s1*10000 + 100000) + (s2*100 + 1000) + (blend + 10).
@@ -455,42 +513,7 @@ def viseme_record(numbers: list[int]) -> list[int]:
 def expression_record(numbers: list[int]) -> list[int]:
     """FAP 2 as (select1, intensity1, select2, intensity2, init_face, def)."""
     if len(numbers) == 6:
-        return numbers
+        return list(numbers)
     (code,) = numbers
     # One value (Greta's writer, VREng): the expression itself, at full intensity.
     return [code, MAX_INTENSITY if code else 0, 0, 0, 0, 0]
-
-
-def decode_lines(
-    lines: Iterable[str],
-    filename: str | None,
-    *,
-    strict: bool = False,
-    v20_scaling: bool = False,
-    report: Report | None = None,
-    collect_errors: bool = False,
-    on_header: Callable[[LineDecoder], None] | None = None,
-) -> Iterator[Frame]:
-    """Yield the frames of a .fap file given as an iterable of lines (with or without line ends).
-
-    ``on_header`` is called once, as soon as the header (or its absence) is known.
-    """
-    decoder = LineDecoder(
-        filename,
-        strict=strict,
-        v20_scaling=v20_scaling,
-        report=report,
-        collect_errors=collect_errors,
-    )
-    number = 0
-    told = on_header is None
-    for number, raw in enumerate(lines, start=1):
-        frame = decoder.feed(number, raw[:-1] if raw.endswith("\n") else raw)
-        if not told and decoder.seen_content:
-            told = True
-            on_header(decoder)
-        if frame is not None:
-            yield frame
-    decoder.finish(number)
-    if not told:
-        on_header(decoder)

@@ -9,7 +9,6 @@
 from __future__ import annotations
 
 import io
-import itertools
 import os
 import warnings
 from collections.abc import Iterator
@@ -17,14 +16,13 @@ from typing import IO
 
 import numpy as np
 
-from fapstream import _fast
 from fapstream._atomic import atomic_output
-from fapstream._lines import DEFAULT_FPS, Frame, Header, LineDecoder, decode_lines
+from fapstream._engine import Block, block_of, decode
+from fapstream._lines import DEFAULT_FPS, Frame, Header, LineDecoder
+from fapstream._source import Source, open_pieces, read_whole, whole_lines
 from fapstream.errors import FapFormatError, FapFormatWarning, Problem
 from fapstream.stream import FapStream, Variant
 from fapstream.tables import FAPS, NUM_FAPS
-
-Source = str | os.PathLike | IO[str] | IO[bytes]
 
 __all__ = ["read", "iter_frames", "FrameReader", "validate", "write", "format_stream"]
 
@@ -45,56 +43,78 @@ def read(
     text : str, keyword only
         The file's content as a string, instead of ``source``.
     strict : bool
-        Reject every departure from the standard form (comments, blank lines, CRLF, a BOM, tabs,
-        69 mask flags, one-value FAP 1/FAP 2, no header, a version other than 2.1, frame numbers
-        not 0, 1, 2, ..., a header frame count that disagrees) instead of reading it.
+        Reject every departure from the standard form (comments, blank lines, CRLF or CR line
+        ends, a BOM, tabs, 69 mask flags, one-value FAP 1/FAP 2, no header, a version other than
+        2.1, a sequence name of more than one word, frame numbers not 0, 1, 2, ..., a header frame
+        count that disagrees, a last line cut inside a number) instead of reading it.
     v20_scaling : bool
         For files whose header says version 2.0, divide low-level values by 20, as VREng does.
 
     Every variant of the format seen in real files is read without being told which it is; the
     returned stream's ``variant`` says what was found. A header whose frame count disagrees with
-    the frames present gives a `FapFormatWarning`.
+    the frames present, or a file that ends inside a number with no line end, gives a
+    `FapFormatWarning`.
 
     Raises
     ------
     FapFormatError
-        With the file name, the line and what was expected.
+        With the file name, the line and what was expected; also for a compressed or UTF-16 file.
     """
-    filename, content = _read_all(source, text)
-    fast = _fast.read_text(content, filename, strict=strict, v20_scaling=v20_scaling)
-    if fast is not None:
-        stream, problems = fast
-    else:
-        stream, problems = _read_by_lines(content, filename, strict, v20_scaling)
+    filename, data, decode_line = read_whole(source, text)
+    stream, problems = _read_bytes(data, filename, decode_line, strict, v20_scaling, kernel=True)
     for problem in problems:
-        if problem.severity == "warning":
-            warnings.warn(str(problem), FapFormatWarning, stacklevel=2)
+        warnings.warn(str(problem), FapFormatWarning, stacklevel=2)
     return stream
+
+
+def _read_bytes(
+    data: bytes, filename: str | None, decode_line, strict: bool, v20_scaling: bool, kernel: bool
+) -> tuple[FapStream, list[Problem]]:
+    warned: list[Problem] = []
+    decoder = LineDecoder(
+        filename, strict=strict, v20_scaling=v20_scaling, report=_warnings_into(warned)
+    )
+    parts = list(decode([data], decoder, decode_line, kernel=kernel))
+    return _stack(parts, decoder.header, decoder.variant), warned
 
 
 def _read_by_lines(
     content: str, filename: str | None, strict: bool, v20_scaling: bool
 ) -> tuple[FapStream, list[Problem]]:
-    problems: list[Problem] = []
-    reader = FrameReader(filename, _split_lines(content), strict, v20_scaling, problems.append)
-    frames = list(reader)
-    return _stack(frames, reader.header, reader.variant), problems
+    """`read` by the line decoder alone: the reference the fast path is tested against."""
+    data = content.encode("utf-8", "surrogatepass")
+    decode_line = lambda raw: raw.decode("utf-8", "surrogatepass")  # noqa: E731
+    return _read_bytes(data, filename, decode_line, strict, v20_scaling, kernel=False)
 
 
-def _stack(frames: list[Frame], header: Header | None, variant: Variant) -> FapStream:
-    n = len(frames)
+def _warnings_into(found: list[Problem]):
+    def keep(problem: Problem) -> None:
+        if problem.severity == "warning":
+            found.append(problem)
 
-    def column(attribute: str, width: int, dtype) -> np.ndarray:
-        if n == 0:
-            return np.zeros((0, width), dtype)
-        return np.stack([getattr(f, attribute) for f in frames])
+    return keep
 
+
+def _stack(parts: list[Frame | Block], header: Header | None, variant: Variant) -> FapStream:
+    blocks: list[Block] = []
+    singles: list[Frame] = []
+    for part in parts:
+        if isinstance(part, Frame):
+            singles.append(part)
+            continue
+        if singles:
+            blocks.append(block_of(singles))
+            singles = []
+        blocks.append(part)
+    if singles or not blocks:
+        blocks.append(block_of(singles))
+    whole = Block(*(np.concatenate(column) for column in zip(*blocks, strict=True)))
     return FapStream(
-        frame_numbers=np.array([f.number for f in frames], dtype=np.int64),
-        mask=column("mask", NUM_FAPS, bool),
-        values=column("values", NUM_FAPS, np.int32),
-        viseme=column("viseme", 4, np.int32),
-        expression=column("expression", 6, np.int32),
+        frame_numbers=whole.numbers,
+        mask=whole.mask,
+        values=whole.values,
+        viseme=whole.viseme,
+        expression=whole.expression,
         fps=header.fps if header else DEFAULT_FPS,
         name=header.name if header else "",
         version=header.version if header else "2.1",
@@ -112,39 +132,34 @@ class FrameReader:
 
     def __init__(
         self,
-        filename: str | None,
-        lines,
+        source: Source | None = None,
+        *,
+        text: str | None = None,
         strict: bool = False,
         v20_scaling: bool = False,
-        report=None,
-        collect_errors: bool = False,
-        close=None,
     ) -> None:
-        self.filename = filename
-        self.header: Header | None = None
-        self.variant = Variant()
-        self._close = close
-
-        def on_header(decoder: LineDecoder) -> None:
-            self.header = decoder.header
-            self.variant = decoder.variant
-
-        self._frames = decode_lines(
-            lines,
-            filename,
-            strict=strict,
-            v20_scaling=v20_scaling,
-            report=report if report is not None else _warn,
-            collect_errors=collect_errors,
-            on_header=on_header,
+        opened = open_pieces(source, text)
+        self.filename = opened.filename
+        self._close = opened.close
+        self._decoder = LineDecoder(
+            opened.filename, strict=strict, v20_scaling=v20_scaling, report=_warn
         )
+        self._parts = decode(whole_lines(opened.pieces), self._decoder, opened.decode_line)
         # Decode up to the first frame now, so that the header is known (and a broken header
         # raises) as soon as the reader exists.
         try:
-            self._first = list(itertools.islice(self._frames, 1))
+            self._first = next(self._parts, None)
         except BaseException:
             self.close()
             raise
+
+    @property
+    def header(self) -> Header | None:
+        return self._decoder.header
+
+    @property
+    def variant(self) -> Variant:
+        return self._decoder.variant
 
     @property
     def fps(self) -> float:
@@ -152,9 +167,13 @@ class FrameReader:
 
     def __iter__(self) -> Iterator[Frame]:
         try:
-            first, self._first = self._first, []
-            yield from first
-            yield from self._frames
+            first, self._first = self._first, None
+            parts = self._parts if first is None else _chain(first, self._parts)
+            for part in parts:
+                if isinstance(part, Frame):
+                    yield part
+                else:
+                    yield from part.frames()
         finally:
             self.close()
 
@@ -168,6 +187,11 @@ class FrameReader:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _chain(first, rest):
+    yield first
+    yield from rest
 
 
 def _warn(problem: Problem) -> None:
@@ -189,8 +213,7 @@ def iter_frames(
     (4,) and ``expression`` (6,): what that frame transmits. To apply the hold rule on the fly, keep
     the last transmitted value of each FAP (`fapstream.Holder` does exactly that).
     """
-    filename, lines, close = _open_lines(source, text)
-    return FrameReader(filename, lines, strict, v20_scaling, close=close)
+    return FrameReader(source, text=text, strict=strict, v20_scaling=v20_scaling)
 
 
 class Holder:
@@ -224,35 +247,60 @@ def validate(
     left out otherwise; values outside a FAP's usual range (`fapstream.FAP.range`) are notes.
     """
     problems: list[Problem] = []
+
+    def report(problem: Problem) -> None:
+        if problem.severity != "deviation":
+            problems.append(problem)
+
     try:
-        filename, lines, close = _open_lines(source, text)
+        opened = open_pieces(source, text)
     except FapFormatError as error:
         return [Problem("error", error.message, error.filename, error.line)]
+    decoder = LineDecoder(
+        opened.filename,
+        strict=strict,
+        v20_scaling=v20_scaling,
+        report=report,
+        collect_errors=True,
+    )
     try:
-        reader = FrameReader(filename, lines, strict, v20_scaling, problems.append, True)
-        for frame in reader:
-            _range_notes(frame, filename, problems)
-    except FapFormatError as error:  # a header that cannot be read ends the file
+        for part in decode(whole_lines(opened.pieces), decoder, opened.decode_line):
+            block = block_of([part]) if isinstance(part, Frame) else part
+            _range_notes(block, opened.filename, problems)
+    except FapFormatError as error:  # a header that cannot be read, or a file that is not text
         problems.append(Problem("error", error.message, error.filename, error.line))
     finally:
-        close()
-    return [p for p in problems if p.severity != "deviation"]
+        opened.close()
+    return problems
 
 
-def _range_notes(frame: Frame, filename: str | None, problems: list[Problem]) -> None:
-    for column in np.flatnonzero(frame.mask[2:]) + 2:
+def _usual_ranges() -> tuple[np.ndarray, np.ndarray]:
+    low = np.full(NUM_FAPS, np.iinfo(np.int64).min)
+    high = np.full(NUM_FAPS, np.iinfo(np.int64).max)
+    for column in range(2, NUM_FAPS):
+        limits = FAPS[column + 1].range
+        if limits is not None:
+            low[column], high[column] = limits
+    return low, high
+
+
+_USUAL_LOW, _USUAL_HIGH = _usual_ranges()
+
+
+def _range_notes(block: Block, filename: str | None, problems: list[Problem]) -> None:
+    outside = block.mask & ((block.values < _USUAL_LOW) | (block.values > _USUAL_HIGH))
+    outside[:, :2] = False
+    for row, column in zip(*np.nonzero(outside), strict=True):
         fap = FAPS[int(column) + 1]
-        value = int(frame.values[column])
-        if fap.range is not None and not fap.range[0] <= value <= fap.range[1]:
-            problems.append(
-                Problem(
-                    "note",
-                    f"{fap.name} (FAP {fap.number}) = {value} is outside its usual range "
-                    f"{fap.range[0]}..{fap.range[1]}",
-                    filename,
-                    frame.line,
-                )
+        problems.append(
+            Problem(
+                "note",
+                f"{fap.name} (FAP {fap.number}) = {int(block.values[row, column])} is outside "
+                f"its usual range {fap.range[0]}..{fap.range[1]}",
+                filename,
+                int(block.lines[row]),
             )
+        )
 
 
 # -- writing ---------------------------------------------------------------------------------------
@@ -302,64 +350,3 @@ def _write_to(stream: FapStream, out: IO[str]) -> None:
             lines[2 * row + 1] = " ".join(map(str, numbers))
     out.write("\n".join(lines))
     out.write("\n")
-
-
-# -- sources ---------------------------------------------------------------------------------------
-
-
-def _name_of(source) -> str | None:
-    if isinstance(source, (str, os.PathLike)):
-        return os.fspath(source)
-    name = getattr(source, "name", None)
-    return name if isinstance(name, str) else None
-
-
-def _split_lines(text: str) -> list[str]:
-    """Lines as a file iterator gives them: the line end of the last line makes no extra line."""
-    lines = text.split("\n")
-    if lines[-1] == "":
-        lines.pop()
-    return lines
-
-
-def _decode(data: bytes) -> str:
-    # utf-8 first (a BOM is kept for the decoder to report); Latin-1 for old Windows names.
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError:
-        return data.decode("latin-1")
-
-
-def _read_all(source: Source | None, text: str | None) -> tuple[str | None, str]:
-    if (source is None) == (text is None):
-        raise TypeError("give a path or file object, or text=...")
-    if text is not None:
-        return "<text>", text
-    filename = _name_of(source)
-    if isinstance(source, (str, os.PathLike)):
-        try:
-            with open(source, "rb") as handle:
-                return filename, _decode(handle.read())
-        except OSError as error:
-            raise FapFormatError(f"cannot read: {error.strerror}", filename) from None
-    data = source.read()
-    return filename, _decode(data) if isinstance(data, bytes) else data
-
-
-def _open_lines(source: Source | None, text: str | None):
-    """(filename, iterable of lines, close function) for streaming."""
-    if (source is None) == (text is None):
-        raise TypeError("give a path or file object, or text=...")
-    if text is not None:
-        return "<text>", iter(_split_lines(text)), lambda: None
-    filename = _name_of(source)
-    if isinstance(source, (str, os.PathLike)):
-        try:
-            handle = open(source, "rb")  # noqa: SIM115 (closed by the reader)
-        except OSError as error:
-            raise FapFormatError(f"cannot read: {error.strerror}", filename) from None
-        return filename, (_decode(line) for line in handle), handle.close
-    first = source.read(0)
-    if isinstance(first, bytes):
-        return filename, (_decode(line) for line in source), lambda: None
-    return filename, source, lambda: None

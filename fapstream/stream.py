@@ -42,6 +42,7 @@ class Variant:
     comment_lines: int = 0
     blank_lines: int = 0
     crlf: bool = False
+    cr: bool = False  # lines ended by CR alone (old Mac)
     bom: bool = False
     tabs: bool = False
     decimal_values: bool = False
@@ -67,6 +68,8 @@ class Variant:
             found.append(f"{self.blank_lines} blank line(s)")
         if self.crlf:
             found.append("CRLF line ends")
+        if self.cr:
+            found.append("CR line ends (old Mac)")
         if self.bom:
             found.append("byte-order mark")
         if self.tabs:
@@ -213,7 +216,8 @@ class FapStream:
         """Seconds from the start of the first frame to the end of the last."""
         if len(self) == 0:
             return 0.0
-        return float(self.frame_numbers[-1] - self.frame_numbers[0] + 1) / self.fps
+        # In Python integers: the span of frame numbers up to 2**63 - 1 does not fit in int64.
+        return (int(self.frame_numbers[-1]) - int(self.frame_numbers[0]) + 1) / self.fps
 
     # -- the hold rule ---------------------------------------------------------------------------
 
