@@ -1,4 +1,7 @@
+import bz2
+import gzip
 import io
+import re
 import warnings
 
 import numpy as np
@@ -47,6 +50,7 @@ def test_standard_file():
         (fap_text(BASIC).replace("\n0 1", "\n# between\n0 1", 1), "comment"),
         (fap_text(BASIC).replace("\n", "\n\n", 2), "blank"),
         (fap_text(BASIC, newline="\r\n"), "CRLF"),
+        (fap_text(BASIC, newline="\r"), "CR line ends"),
         ("\ufeff" + fap_text(BASIC), "byte-order"),
         (fap_text(BASIC).replace(" ", "\t"), "tab"),
         (fap_text(BASIC, header="2.1 AU Interpolation_1111.fap 25 {n}"), "name"),
@@ -184,6 +188,22 @@ def test_header_count_may_be_the_span_of_frame_numbers():
         (fap_text(BASIC).replace("0 100 -20", "0 100 - 20"), 3, "found 4"),
         (fap_text(BASIC).replace("0 100 -20", "0 100 -+20"), 3, "whole number"),
         (fap_text(BASIC).replace("0 100 -20", "0 99999999999 -20"), 3, "32 bits"),
+        # Numbers too big for their field: each the decoder's own error (issue 23), not Python's
+        # OverflowError or its 4,300-digit ValueError.
+        (fap_text([(0, {3: 1})], viseme={0: [2**40, 0, 0, 0]}), 3, "viseme_select1"),
+        (fap_text([(0, {3: 1})], viseme={0: [1, 2, 2**63 - 1, 0]}), 3, "viseme_blend"),
+        (fap_text([(0, {3: 1})], viseme={0: [2**40]}), 3, "viseme_select1"),
+        (fap_text([(0, {3: 1})], expression={0: [1, 2**40, 0, 0, 0, 0]}), 3, "intensity1"),
+        (fap_text([(0, {3: 1})], expression={0: [-(2**40)]}), 3, "expression_select1"),
+        (fap_text([(0, {3: 1})], expression={0: ["9" * 5000]}), 3, "fit in 32 bits"),
+        (fap_text(BASIC).replace("0 100 -20", "0 " + "9" * 400 + ".5 -20"), 3, "32 bits"),
+        (fap_text(BASIC).replace("0 100 -20", "0 " + "9" * 5000 + " -20"), 3, "32 bits"),
+        (fap_text(BASIC, header="2.1 test 25 " + "9" * 5000), 1, "number of frames"),
+        (fap_text(BASIC, header="2.1 test 25 " + str(2**63)), 1, "number of frames"),
+        (fap_text([(2**64, {3: 1})]), 3, "frame number"),
+        (fap_text([(2**63, {3: 1})]), 3, "frame number"),
+        (fap_text([("9" * 5000, {3: 1})]), 3, "frame number"),
+        (fap_text([(-1, {3: 1})]), 3, "frame number"),
         ("", None, "empty"),
         ("# nothing here\n\n", None, "empty"),
     ],
@@ -281,3 +301,76 @@ def test_from_frames():
         FapStream.from_frames(values, fps=0)
     with pytest.raises(ValueError, match="whole numbers"):
         FapStream.from_frames(values + 0.5)
+
+
+def test_largest_frame_number_is_read_and_its_duration_does_not_wrap():
+    stream = both(fap_text([(0, {3: 1}), (2**63 - 1, {3: 2})], header="2.1 x 25 2"))
+    assert stream.frame_numbers.tolist() == [0, 2**63 - 1]
+    assert stream.duration == pytest.approx(2**63 / 25)
+
+
+def test_cr_line_ends_read_like_lf_and_are_named_so():
+    stream = both(fap_text(BASIC, newline="\r"))
+    assert stream == fapstream.read(text=fap_text(BASIC))
+    assert stream.variant.cr and not stream.variant.crlf
+    assert "CR line ends (old Mac)" in stream.variant.deviations()
+    assert not any("CRLF" in d for d in stream.variant.deviations())
+    mixed = both(fap_text(BASIC).replace("\n", "\r", 3).replace("\n", "\r\n", 2))
+    assert mixed == stream and mixed.variant.cr and mixed.variant.crlf
+
+
+def test_validate_reports_a_count_error_once():
+    text = fap_text(BASIC).replace("0 100 -20", "0 100 -20 7")
+    problems = [p for p in fapstream.validate(text=text) if p.severity == "error"]
+    assert [(p.line, p.message) for p in problems] == [
+        (3, "expected 3 values (frame number + masked FAPs), found 4")
+    ]
+
+
+def test_a_file_cut_inside_its_last_number_warns():
+    text = fap_text(BASIC)[:-2]  # "2 300 -6": the last value was -60
+    with pytest.warns(FapFormatWarning, match=r"<text>:7: the file ends inside a number"):
+        stream = fapstream.read(text=text)
+    assert stream.values[2, 3] == -6
+    with pytest.warns(FapFormatWarning, match="ends inside a number"):
+        list(fapstream.iter_frames(text=text))
+    assert any("ends inside a number" in str(p) for p in fapstream.validate(text=text))
+    with pytest.raises(FapFormatError, match="ends inside a number"):
+        fapstream.read(text=text, strict=True)
+    # A last line ended properly, or ending in a comment, is not suspect.
+    for fine in (fap_text(BASIC), fap_text(BASIC).rstrip("\n") + " # done"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            fapstream.read(text=fine)
+
+
+@pytest.mark.parametrize(
+    ("data", "words"),
+    [
+        (fap_text(BASIC).encode("utf-16"), "UTF-16 text: save it as UTF-8"),  # with a BOM
+        (fap_text(BASIC).encode("utf-16-le"), "UTF-16 text: save it as UTF-8"),
+        (fap_text(BASIC).encode("utf-16-be"), "UTF-16 text: save it as UTF-8"),
+        (fap_text(BASIC).encode("utf-32"), "UTF-32 text: save it as UTF-8"),
+        (gzip.compress(fap_text(BASIC).encode()), "compressed (gzip) file"),
+        (bz2.compress(fap_text(BASIC).encode()), "compressed (bzip2) file"),
+    ],
+    ids=["utf-16", "utf-16-le", "utf-16-be", "utf-32", "gzip", "bzip2"],
+)
+def test_files_that_are_not_utf8_text_are_named_for_what_they_are(tmp_path, data, words):
+    path = tmp_path / "stream.fap"
+    path.write_bytes(data)
+    for decode in (
+        lambda: fapstream.read(path),
+        lambda: list(fapstream.iter_frames(path)),
+        lambda: fapstream.read(io.BytesIO(data)),
+        lambda: list(fapstream.iter_frames(io.BytesIO(data))),
+    ):
+        with pytest.raises(FapFormatError, match=re.escape(words)):
+            decode()
+    with pytest.raises(FapFormatError, match=re.escape(f"stream.fap: {words}")):
+        fapstream.read(path)
+    assert [p.message for p in fapstream.validate(path)] == [words + _advice(words)]
+
+
+def _advice(words: str) -> str:
+    return ": decompress it first" if words.startswith("compressed") else ""
