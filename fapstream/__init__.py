@@ -2,12 +2,13 @@
 
 The standard's tables (`FAPS`, `FDPS`, `FAPU_DEFINITIONS`, `VISEMES`, `EXPRESSIONS`), the text
 .fap decoder for every real-world variant (`read`, `iter_frames`, `validate`), the encoder
-(`write`) and `FapStream`, the decoded stream as numpy arrays; `say` makes a stream (and its
+(`write`, with `standard_form` for the standard form) and `FapStream`, the decoded stream as numpy arrays; `say` makes a stream (and its
 sound) from text (`fapstream.speech`). Knows nothing of meshes.
 """
 
 from fapstream.errors import FapFormatError, FapFormatWarning, Problem
 from fapstream.io import FrameReader, Holder, format_stream, iter_frames, read, validate, write
+from fapstream.standard import standard_form
 from fapstream.stream import EXPRESSION_FIELDS, VISEME_FIELDS, FapStream, Held, Variant
 from fapstream.tables import (
     ANGLE_UNIT,
@@ -56,6 +57,7 @@ __all__ = [
     "read",
     "validate",
     "say",
+    "standard_form",
     "write",
 ]
 

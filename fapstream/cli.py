@@ -12,6 +12,7 @@ import click
 import numpy as np
 
 import fapstream
+from fapstream.standard import standard_form
 from fapstream.stream import FapStream
 
 _v20_option = click.option(
@@ -26,9 +27,9 @@ _v20_option = click.option(
 def main() -> None:
     """Inspect, validate, convert and make MPEG-4 FAP streams (.fap text files).
 
-    Every variant of the text format seen in real files is read (comments, CRLF, 69-flag masks,
-    one-value FAP 1/FAP 2, no header, version 2.0, frame numbers from 1, ...); `convert` writes the
-    standard form; `say` makes a stream (and its sound) from text.
+    Every variant of the text format seen in real files is read (comments, CRLF or CR line ends,
+    69-flag masks, one-value FAP 1/FAP 2, no header, version 2.0, frame numbers from 1, ...);
+    `convert` writes the standard form; `say` makes a stream (and its sound) from text.
     """
 
 
@@ -105,13 +106,14 @@ def info(files: tuple[str, ...], as_json: bool, v20_scaling: bool) -> None:
 def validate(files: tuple[str, ...], strict: bool, v20_scaling: bool) -> None:
     """List every problem in each file with its line; exit with status 1 if there is any.
 
-    Errors (cannot be decoded) and warnings (e.g. a header frame count that disagrees) always
-    count; notes (a value outside a FAP's usual range) are printed but count only with --strict.
+    Errors (cannot be decoded) and warnings (e.g. a header frame count that disagrees) count; with
+    --strict, so does every departure from the standard form. Notes (a value outside a FAP's usual
+    range, which the standard allows) are printed and never count.
     """
     failed = False
     for path in files:
         problems = fapstream.validate(path, strict=strict, v20_scaling=v20_scaling)
-        counted = [p for p in problems if strict or p.severity != "note"]
+        counted = [p for p in problems if p.severity != "note"]
         for problem in problems:
             click.echo(str(problem))
         if counted:
@@ -124,15 +126,57 @@ def validate(files: tuple[str, ...], strict: bool, v20_scaling: bool) -> None:
 @main.command()
 @click.argument("source", type=click.Path(dir_okay=False))
 @click.argument("target", type=click.Path(dir_okay=False))
-@_v20_option
+@click.option(
+    "--v20-scaling/--no-v20-scaling",
+    default=True,
+    show_default=True,
+    help="For a version 2.0 SOURCE, divide low-level values by 20 (VREng's convention) before "
+    "writing them under the 2.1 header; --no-v20-scaling keeps them as they are, which a VREng "
+    "player then shows 20 times stronger than the source.",
+)
 def convert(source: str, target: str, v20_scaling: bool) -> None:
-    """Rewrite SOURCE (any variant) as TARGET in the standard form."""
+    """Rewrite SOURCE (any variant) as TARGET in the standard form, which passes
+    `fapstream validate --strict`.
+
+    The standard form: a 2.1 header with a one-word name (blanks become _), 68 mask flags, 4/6
+    values for FAP 1/FAP 2, frame numbers 0, 1, 2, ... (skipped frames are filled with frames that
+    transmit nothing, so the stream plays as before), nothing else. Version 2.0 values are divided
+    by 20 unless --no-v20-scaling.
+    """
     stream = _load(source, v20_scaling)
     try:
-        fapstream.write(stream, target)
+        standard = standard_form(stream)
+    except ValueError as error:
+        raise click.ClickException(f"{source}: {error}") from None
+    try:
+        fapstream.write(standard, target)
     except OSError as error:
         raise click.ClickException(f"{target}: {error.strerror}") from None
-    click.echo(f"wrote {target}: {len(stream)} frames, standard form")
+    for change in _changes(stream, standard):
+        click.echo(f"note: {change}", err=True)
+    click.echo(f"wrote {target}: {len(standard)} frames, standard form")
+
+
+def _changes(stream: FapStream, standard: FapStream) -> list[str]:
+    """What `convert` changed beyond the layout, in words."""
+    changes = []
+    if stream.variant.version_scaled:
+        changes.append("version 2.0: low-level values divided by 20 (--no-v20-scaling keeps them)")
+    elif float(stream.version) == 2.0:
+        changes.append(
+            "version 2.0 values kept as they are under a 2.1 header: a VREng player shows them "
+            "20 times stronger than the source"
+        )
+    if standard.name != stream.name:
+        changes.append(f"sequence name {stream.name!r} written as {standard.name!r}")
+    if len(stream) and stream.frame_numbers[0] != 0:
+        changes.append(f"frames renumbered from 0 (they started at {stream.frame_numbers[0]})")
+    if len(standard) > len(stream):
+        changes.append(
+            f"{len(standard) - len(stream)} skipped frame(s) filled with frames that transmit "
+            "nothing (every FAP holds its value)"
+        )
+    return changes
 
 
 def speech_options(command):

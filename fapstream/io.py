@@ -314,10 +314,12 @@ def format_stream(stream: FapStream) -> str:
 
 
 def write(stream: FapStream, target: str | os.PathLike | IO[str]) -> None:
-    """Write ``stream`` in the standard text form (version 2.1, 68 flags, 4/6 high-level values).
+    """Write ``stream`` in the standard layout (version 2.1, 68 flags, 4/6 high-level values).
 
     A path is written atomically: to a temporary file beside it, then renamed, so that a failure
-    leaves no half-written file. ``read(write(s))`` gives back ``s``.
+    leaves no half-written file. ``read(write(s))`` gives back ``s``, so the name and the frame
+    numbers are kept as they are; write `fapstream.standard_form(s)` for a file that passes
+    ``validate(strict=True)``. A name with ``#`` (which would start a comment) is a ValueError.
     """
     if hasattr(target, "write"):
         _write_to(stream, target)
@@ -327,6 +329,8 @@ def write(stream: FapStream, target: str | os.PathLike | IO[str]) -> None:
 
 
 def _write_to(stream: FapStream, out: IO[str]) -> None:
+    if "#" in stream.name:
+        raise ValueError(f"sequence name {stream.name!r}: '#' would start a comment in the file")
     fps = int(stream.fps) if float(stream.fps).is_integer() else repr(stream.fps)
     out.write(f"2.1 {stream.name} {fps} {len(stream)}\n")
     if not len(stream):

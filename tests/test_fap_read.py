@@ -374,3 +374,23 @@ def test_files_that_are_not_utf8_text_are_named_for_what_they_are(tmp_path, data
 
 def _advice(words: str) -> str:
     return ": decompress it first" if words.startswith("compressed") else ""
+
+
+def test_standard_form_plays_the_same_and_validates_strictly():
+    stream = both(fap_text([(3, {3: 1}), (6, {3: 2})], header="2.0 a  b\tc 10 {n}"))
+    standard = fapstream.standard_form(stream)
+    assert standard.frame_numbers.tolist() == [0, 1, 2, 3]
+    assert standard.name == "a_b_c" and standard.version == "2.1"
+    assert standard.held().values[:, 2].tolist() == [1, 1, 1, 2]
+    assert standard.duration == stream.duration
+    assert fapstream.validate(text=fapstream.format_stream(standard), strict=True) == []
+    empty = fapstream.standard_form(fapstream.read(text="2.1 x 25 0\n"))
+    assert len(empty) == 0 and fapstream.format_stream(empty) == "2.1 x 25 0\n"
+
+
+def test_write_refuses_a_name_that_would_start_a_comment(tmp_path):
+    stream = FapStream.from_frames(np.zeros((1, 66)), name="take #2")
+    with pytest.raises(ValueError, match="'#' would start a comment"):
+        fapstream.write(stream, tmp_path / "out.fap")
+    assert not list(tmp_path.iterdir())
+    assert fapstream.standard_form(stream).name == "take_2"
