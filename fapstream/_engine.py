@@ -8,6 +8,8 @@ is unusual, before the kernel is tried again. Frames come out as `Block`s (the k
 of arrays) and single `Frame`s (the line decoder's), in file order.
 
 Small inputs are decoded by the line decoder alone: loading numba costs more than they take.
+Which frames the kernel takes depends only on the bytes and how they come in chunks, never on
+timing, so a run can be repeated exactly.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 from fapstream._lines import Frame, LineDecoder
 from fapstream.tables import NUM_FAPS
 
-#: Buffers shorter than this are decoded line by line (tests set it to 0 to use the kernel always).
+#: Until this much of an input has been seen, it is decoded line by line (tests set it to 0).
 KERNEL_MIN_BYTES = 64 * 1024
 #: Rows of the kernel's output arrays: a streaming read holds about this many frames at a time.
 BLOCK_ROWS = 2048
@@ -73,8 +75,10 @@ def decode(
     ``kernel=False`` decodes every line with the line decoder (the reference path).
     """
     engine = _Engine(decoder, decode_line)
+    seen = 0
     for data in chunks:
-        yield from engine.feed(data, kernel and len(data) >= KERNEL_MIN_BYTES)
+        seen += len(data)
+        yield from engine.feed(data, kernel and seen >= KERNEL_MIN_BYTES)
     decoder.finish()
 
 

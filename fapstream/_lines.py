@@ -423,7 +423,7 @@ class LineDecoder:
         for position, token in enumerate(tokens):
             what = "frame number" if position == 0 else f"value {position}"
             if _INTEGER.fullmatch(token):
-                if significant_digits(token) > _MAX_DIGITS:
+                if len(token) > _MAX_DIGITS and significant_digits(token) > _MAX_DIGITS:
                     bits = 64 if position == 0 else 32
                     self._error(f"{what}: {shown(token)} does not fit in {bits} bits", number)
                     return None

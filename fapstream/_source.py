@@ -1,4 +1,4 @@
-"""Where a .fap stream's bytes come from: a path, a file object or a string, whole or in pieces.
+"""Where a .fap stream's bytes come from: a path, a file object or a string, in pieces.
 
 The decoder works on bytes (the compiled kernel reads them directly) and turns a line into text only
 where the line decoder needs it. A file that is not text at all, or text in UTF-16, is named for
@@ -91,26 +91,6 @@ def _check_arguments(source: Source | None, text: str | None) -> None:
         raise TypeError("give a path or file object, or text=...")
 
 
-def read_whole(source: Source | None, text: str | None) -> tuple[str | None, bytes, Callable]:
-    """(filename, all the bytes, how a line becomes text), for `fapstream.read`."""
-    _check_arguments(source, text)
-    if text is not None:
-        return "<text>", _encode(text), _decode_own
-    filename = _name_of(source)
-    if isinstance(source, (str, os.PathLike)):
-        try:
-            with open(source, "rb") as handle:
-                data = handle.read()
-        except OSError as error:
-            raise FapFormatError(f"cannot read: {error.strerror}", filename) from None
-    else:
-        data = source.read()
-    if isinstance(data, str):
-        return filename, _encode(data), _decode_own
-    check_text(data[:64], filename)
-    return filename, data, decode_line
-
-
 def open_pieces(source: Source | None, text: str | None) -> Input:
     """The source opened for streaming, `PIECE_BYTES` at a time."""
     _check_arguments(source, text)
@@ -154,7 +134,9 @@ def whole_lines(pieces: Iterator[bytes]) -> Iterator[bytes]:
         pending += piece
         cut = max(pending.rfind(b"\n", searched), pending.rfind(b"\r", searched, len(pending) - 1))
         if cut >= 0:
-            yield bytes(pending[: cut + 1])
+            with memoryview(pending) as view:
+                whole = bytes(view[: cut + 1])  # one copy (a bytearray slice would be two)
             del pending[: cut + 1]
+            yield whole
     if pending:
         yield bytes(pending)

@@ -98,10 +98,11 @@ def _by_lines(source: dict, text: str | None, options: dict) -> FapStream:
     if text is not None:
         stream, problems = fapstream.io._read_by_lines(text, "<text>", strict, v20)
     else:
-        filename, data, decode_line = _source.read_whole(source["source"], None)
-        stream, problems = fapstream.io._read_bytes(
-            data, filename, decode_line, strict, v20, kernel=False
-        )
+        opened = _source.open_pieces(source["source"], None)
+        try:
+            stream, problems = fapstream.io._read_opened(opened, strict, v20, kernel=False)
+        finally:
+            opened.close()
     for problem in problems:
         warnings.warn(str(problem), fapstream.FapFormatWarning, stacklevel=2)
     return stream
