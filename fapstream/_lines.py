@@ -23,6 +23,9 @@ DEFAULT_FPS = 25.0
 STANDARD_VERSION = "2.1"
 
 _INTEGER = re.compile(r"[+-]?[0-9]+", re.ASCII)
+# A value line of nothing but whole numbers short enough to convert, blank-separated: every token
+# can go straight to int() (which alone would also take "1_000" and non-ASCII digits).
+_PLAIN_NUMBERS = re.compile(r"[ \t]*(?:[+-]?[0-9]{1,19}[ \t]+)*[+-]?[0-9]{1,19}[ \t]*", re.ASCII)
 _DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.[0-9]*|\.[0-9]+)", re.ASCII)
 _FLAGS = frozenset(("0", "1"))
 
@@ -43,6 +46,13 @@ _MAX_DIGITS = 19
 def significant_digits(token: str) -> int:
     """How many digits a whole-number token has, without its sign and leading zeros."""
     return len(token.lstrip("+-").lstrip("0"))
+
+
+def whole_number(token: str) -> int:
+    """A token of `significant_digits` <= 19 as an int (Python's digit limit counts leading zeros
+    too, so they are dropped first)."""
+    sign = "-" if token.startswith("-") else ""
+    return int(sign + (token.lstrip("+-").lstrip("0") or "0"))
 
 
 def shown(token: str) -> str:
@@ -143,7 +153,7 @@ def parse_header(tokens: list[str], line: int, filename: str | None) -> tuple[He
     if (
         not _INTEGER.fullmatch(frames_token)
         or significant_digits(frames_token) > _MAX_DIGITS
-        or not 0 <= int(frames_token) <= MAX_FRAME_NUMBER
+        or not 0 <= whole_number(frames_token) <= MAX_FRAME_NUMBER
     ):
         raise FapFormatError(
             f"header: number of frames must be a whole number from 0 to {MAX_FRAME_NUMBER}, "
@@ -156,7 +166,8 @@ def parse_header(tokens: list[str], line: int, filename: str | None) -> tuple[He
         deviations.append(f"header: version {version} (the standard form is {STANDARD_VERSION})")
     if len(name_words) != 1:
         deviations.append(f"header: a sequence name of {len(name_words)} words (standard: one)")
-    return Header(version, " ".join(name_words), fps, int(frames_token), line), deviations
+    frames = whole_number(frames_token)
+    return Header(version, " ".join(name_words), fps, frames, line), deviations
 
 
 class LineDecoder:
@@ -321,9 +332,12 @@ class LineDecoder:
         tokens = text.split()
         if not self._count_fits(info, len(tokens), number):
             return None
-        numbers = self._numbers(tokens, number)
-        if numbers is None:
-            return None
+        if _PLAIN_NUMBERS.fullmatch(text):
+            numbers = list(map(int, tokens))
+        else:
+            numbers = self._numbers(tokens, number)
+            if numbers is None:
+                return None
         frame_number = numbers[0]
         if not 0 <= frame_number <= MAX_FRAME_NUMBER:
             self._error(
@@ -423,11 +437,11 @@ class LineDecoder:
         for position, token in enumerate(tokens):
             what = "frame number" if position == 0 else f"value {position}"
             if _INTEGER.fullmatch(token):
-                if len(token) > _MAX_DIGITS and significant_digits(token) > _MAX_DIGITS:
+                if significant_digits(token) > _MAX_DIGITS:
                     bits = 64 if position == 0 else 32
                     self._error(f"{what}: {shown(token)} does not fit in {bits} bits", number)
                     return None
-                numbers.append(int(token))
+                numbers.append(whole_number(token))
                 continue
             if position > 0 and _DECIMAL.fullmatch(token):
                 if not self.variant.decimal_values:

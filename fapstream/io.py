@@ -269,8 +269,12 @@ def validate(
     )
     try:
         for part in decode(whole_lines(opened.pieces), decoder, opened.decode_line):
-            block = block_of([part]) if isinstance(part, Frame) else part
-            _range_notes(block, opened.filename, problems)
+            if isinstance(part, Frame):
+                _range_notes(
+                    part.mask[None], part.values[None], [part.line], opened.filename, problems
+                )
+            else:
+                _range_notes(part.mask, part.values, part.lines, opened.filename, problems)
     except FapFormatError as error:  # a header that cannot be read, or a file that is not text
         problems.append(Problem("error", error.message, error.filename, error.line))
     finally:
@@ -291,18 +295,20 @@ def _usual_ranges() -> tuple[np.ndarray, np.ndarray]:
 _USUAL_LOW, _USUAL_HIGH = _usual_ranges()
 
 
-def _range_notes(block: Block, filename: str | None, problems: list[Problem]) -> None:
-    outside = block.mask & ((block.values < _USUAL_LOW) | (block.values > _USUAL_HIGH))
-    outside[:, :2] = False
+def _range_notes(mask, values, lines, filename: str | None, problems: list[Problem]) -> None:
+    """Notes for the values outside their FAP's usual range in frames (``mask``, ``values``)."""
+    outside = mask & ((values < _USUAL_LOW) | (values > _USUAL_HIGH))
+    if not outside.any():
+        return
     for row, column in zip(*np.nonzero(outside), strict=True):
         fap = FAPS[int(column) + 1]
         problems.append(
             Problem(
                 "note",
-                f"{fap.name} (FAP {fap.number}) = {int(block.values[row, column])} is outside "
+                f"{fap.name} (FAP {fap.number}) = {int(values[row, column])} is outside "
                 f"its usual range {fap.range[0]}..{fap.range[1]}",
                 filename,
-                int(block.lines[row]),
+                int(lines[row]),
             )
         )
 

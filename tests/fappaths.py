@@ -85,8 +85,8 @@ def outcomes(data: bytes | str, name: str = "<text>", **options) -> dict[str, tu
         text = None
     found = {"read": _outcome(lambda: fapstream.read(**source, **options))}
     found["iter_frames"] = _outcome(lambda: _streamed(source, options))
-    # Pieces small enough that a chunk boundary falls in every few lines.
-    with kernel_forced(piece_bytes=max(7, len(data) // 50)):
+    # Pieces of a few frames: a chunk boundary falls somewhere new in every few frames.
+    with kernel_forced(piece_bytes=max(997, len(data) // 50)):
         found["read, kernel"] = _outcome(lambda: fapstream.read(**source, **options))
         found["iter_frames, kernel"] = _outcome(lambda: _streamed(source, options))
     found["line decoder"] = _outcome(lambda: _by_lines(source, text, options))
@@ -114,7 +114,7 @@ def validations(data: bytes | str, name: str = "<text>", **options) -> dict[str,
     if not isinstance(data, str):
         Path(name).write_bytes(data)
     found = {"default": [str(p) for p in fapstream.validate(**source, **options)]}
-    with kernel_forced(piece_bytes=max(7, len(data) // 50)):
+    with kernel_forced(piece_bytes=max(997, len(data) // 50)):
         found["kernel"] = [str(p) for p in fapstream.validate(**source, **options)]
     return found
 

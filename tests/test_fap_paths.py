@@ -1,6 +1,8 @@
 """read, iter_frames and the line decoder agree: on every sample and corpus file, on long files
 with something unusual at every place the compiled kernel hands over, and on mutated files."""
 
+import io
+
 import pytest
 from conftest import ROOT, corpus_files
 from fapfiles import fap_text, mask_line
@@ -189,3 +191,28 @@ def test_iter_frames_memory_does_not_grow_with_the_file(tmp_path):
         return peak
 
     assert peak(40_000) < 1.3 * peak(10_000)
+
+
+@pytest.mark.parametrize("size", [1, 2, 3, 7, 64])
+def test_pieces_are_cut_at_line_ends_and_never_inside_crlf(size):
+    from fapstream._source import whole_lines
+
+    data = b"a\r\nb\rc\n\rd\r\r\ne" + b"f" * 100 + b"\r\n\r"
+    chunks = list(whole_lines(iter([data[i : i + size] for i in range(0, len(data), size)])))
+    assert b"".join(chunks) == data
+    for chunk, following in zip(chunks, chunks[1:], strict=False):
+        assert chunk.endswith((b"\n", b"\r"))
+        assert not (chunk.endswith(b"\r") and following.startswith(b"\n"))
+
+
+@pytest.mark.parametrize("size", [1, 5, 137])
+def test_tiny_pieces_decode_like_the_whole_text(size):
+    text = fap_text(BASIC_FRAMES).replace("\n", "\r\n", 3).replace("\n", "\r", 2)
+    expected = fapstream.read(text=text)
+    with kernel_forced(piece_bytes=size):
+        frames = list(fapstream.iter_frames(io.BytesIO(text.encode())))
+    assert [f.number for f in frames] == expected.frame_numbers.tolist()
+    assert [f.values.tolist() for f in frames] == expected.values.tolist()
+
+
+BASIC_FRAMES = [(n, {3: 10 * n, 4: -n}) for n in range(6)]

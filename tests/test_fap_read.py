@@ -394,3 +394,12 @@ def test_write_refuses_a_name_that_would_start_a_comment(tmp_path):
         fapstream.write(stream, tmp_path / "out.fap")
     assert not list(tmp_path.iterdir())
     assert fapstream.standard_form(stream).name == "take_2"
+
+
+def test_leading_zeros_do_not_count_towards_any_limit():
+    # 5,001 digits, one of them significant: a small number, though over Python's digit limit
+    zeros = "0" * 5000
+    text = fap_text(BASIC, header="2.1 test 25 " + zeros + "3")
+    text = text.replace("0 100 -20", f"{zeros}0 {zeros}100 -{zeros}20")
+    stream = both(text)
+    assert stream.values[0, 2:4].tolist() == [100, -20] and len(stream) == 3
