@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import ctypes
 import importlib.util
 import json
 import os
@@ -44,6 +45,7 @@ from fuzz_core import Target
 
 START_SECONDS = 600.0  # how long a worker may take to start (imports, compiling on a cold cache)
 LOG_TAIL = 4000  # characters of a dead worker's stderr kept in its case's report
+_PR_SET_PDEATHSIG = 1  # prctl option (linux/prctl.h)
 
 
 # -- targets and cases -------------------------------------------------------------------------
@@ -110,8 +112,18 @@ class CaseTimeout(KeyboardInterrupt):
 # -- the worker --------------------------------------------------------------------------------
 
 
+def _die_with_parent() -> None:
+    """Have the kernel kill this worker when its parent dies, even in the middle of a case (a
+    case that hangs never reads its closed standard input). Linux only; elsewhere a no-op."""
+    with contextlib.suppress(OSError, AttributeError):
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+    if os.getppid() == 1:  # the parent died before that took effect
+        os._exit(1)
+
+
 def worker(args: argparse.Namespace) -> None:
     """Answer cases read from standard input, one JSON line each, until it closes."""
+    _die_with_parent()
     # The protocol has standard output to itself: anything the code under test prints goes to
     # standard error (the worker's log) instead.
     channel = os.fdopen(os.dup(1), "w", buffering=1)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import ctypes
+import os
 import signal
 import sys
 import time
@@ -46,6 +47,8 @@ def _hangs(path: Path) -> None:
 def _deaf(path: Path) -> None:
     # Deaf to the worker's alarm, as compiled code is: only the parent's kill ends it.
     signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+    if "FUZZ_SUBJECTS_STARTED" in os.environ:  # tells a test that the case is under way
+        Path(os.environ["FUZZ_SUBJECTS_STARTED"]).write_text(str(os.getpid()))
     time.sleep(3600)
 
 

@@ -3,6 +3,8 @@ runner catches every way a case can go wrong (tried on targets that misbehave on
 
 from __future__ import annotations
 
+import contextlib
+import os
 import subprocess
 import sys
 
@@ -79,3 +81,54 @@ def test_cases_are_made_again_from_their_seed_and_number():
 def test_targets_are_listed():
     result = fuzz("--list")
     assert result.returncode == 0 and result.stdout.startswith("fap: ")
+
+
+def test_workers_die_with_their_parent(tmp_path):
+    # A parent killed while its worker hangs in a case leaves no worker behind.
+    import signal
+    import time
+
+    started = tmp_path / "started"
+    parent = subprocess.Popen(
+        [sys.executable, str(FUZZ), "--module", str(ROOT / "tests" / "fuzzsubjects.py")]
+        + ["--target", "deaf", "--cases", "1", "--jobs", "1", "--timeout", "600"]
+        + ["--save", str(tmp_path)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        cwd=ROOT,
+        env=dict(os.environ, FUZZ_SUBJECTS_STARTED=str(started)),
+    )
+    for _ in range(1200):
+        if started.exists() and started.read_text():
+            break
+        time.sleep(0.1)
+    worker = int(started.read_text())
+    assert worker in _children(parent.pid)
+    parent.send_signal(signal.SIGKILL)
+    parent.wait()
+    for _ in range(100):
+        if not _alive(worker):
+            break
+        time.sleep(0.1)
+    alive = _alive(worker)
+    if alive:
+        os.kill(worker, signal.SIGKILL)
+    assert not alive
+
+
+def _children(pid: int) -> list[int]:
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            with contextlib.suppress(OSError), open(f"/proc/{entry}/stat") as handle:
+                if int(handle.read().rsplit(")", 1)[1].split()[1]) == pid:
+                    found.append(int(entry))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as handle:
+            return handle.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
