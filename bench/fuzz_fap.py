@@ -12,7 +12,6 @@ write and read back as itself, and as its standard form pass strict validation.
 from __future__ import annotations
 
 import bz2
-import contextlib
 import gzip
 import random
 import re
@@ -20,10 +19,10 @@ import warnings
 from pathlib import Path
 
 import fuzz_core
-import numpy as np
 
 import fapstream
-from fapstream import FapFormatError, _engine, _source
+from fapstream import FapFormatError
+from fapstream._ways import by_lines, kernel_forced, streamed
 
 ROOT = Path(__file__).resolve().parents[1]
 CORPUS = ROOT.parent / "shared" / "corpus" / "fap"
@@ -366,35 +365,6 @@ def _outcome(decode, filename: str) -> tuple:
     return ("ok", plain, facts, tuple(str(w.message) for w in caught), stream)
 
 
-def _streamed(path: Path, **options) -> fapstream.FapStream:
-    reader = fapstream.iter_frames(path, **options)
-    frames = list(reader)
-    n = len(frames)
-    header = reader.header
-    return fapstream.FapStream(
-        frame_numbers=np.array([f.number for f in frames], np.int64),
-        mask=np.array([f.mask for f in frames], bool).reshape(n, 68),
-        values=np.array([f.values for f in frames], np.int32).reshape(n, 68),
-        viseme=np.array([f.viseme for f in frames], np.int32).reshape(n, 4),
-        expression=np.array([f.expression for f in frames], np.int32).reshape(n, 6),
-        fps=header.fps if header else 25.0,
-        name=header.name if header else "",
-        version=header.version if header else "2.1",
-        variant=reader.variant,
-    )
-
-
-def _by_lines(path: Path, strict: bool) -> fapstream.FapStream:
-    opened = _source.open_pieces(path, None)
-    try:
-        stream, problems = fapstream.io._read_opened(opened, strict, False, kernel=False)
-    finally:
-        opened.close()
-    for problem in problems:
-        warnings.warn(str(problem), fapstream.FapFormatWarning, stacklevel=2)
-    return stream
-
-
 def _same(outcomes: dict[str, tuple], what: str) -> tuple:
     (first_way, first), *rest = outcomes.items()
     for way, outcome in rest:
@@ -403,29 +373,17 @@ def _same(outcomes: dict[str, tuple], what: str) -> tuple:
     return first
 
 
-@contextlib.contextmanager
-def _kernel_forced(piece_bytes: int | None = None):
-    saved = _engine.KERNEL_MIN_BYTES, _source.PIECE_BYTES
-    _engine.KERNEL_MIN_BYTES = 0
-    if piece_bytes is not None:
-        _source.PIECE_BYTES = piece_bytes
-    try:
-        yield
-    finally:
-        _engine.KERNEL_MIN_BYTES, _source.PIECE_BYTES = saved
-
-
 def _read_every_way(path: Path, strict: bool) -> tuple:
     """The outcome all ways of reading agree on, and validate's problems; or Disagreement."""
     name = str(path)
     ways = {"read": _outcome(lambda: fapstream.read(path, strict=strict), name)}
-    ways["line decoder"] = _outcome(lambda: _by_lines(path, strict), name)
+    ways["line decoder"] = _outcome(lambda: by_lines(path, strict=strict), name)
     checked = list(map(str, fapstream.validate(path, strict=strict)))
-    with _kernel_forced():
+    with kernel_forced():
         ways["read, kernel"] = _outcome(lambda: fapstream.read(path, strict=strict), name)
     # Pieces of a few frames each: a chunk boundary falls somewhere new in every few frames.
-    with _kernel_forced(piece_bytes=997):
-        ways["iter_frames, kernel"] = _outcome(lambda: _streamed(path, strict=strict), name)
+    with kernel_forced(piece_bytes=997):
+        ways["iter_frames, kernel"] = _outcome(lambda: streamed(path, strict=strict), name)
         checked_by_kernel = list(map(str, fapstream.validate(path, strict=strict)))
     outcome = _same(ways, f"strict={strict}")
     if checked_by_kernel != checked:

@@ -19,7 +19,7 @@ import numpy as np
 from fapstream._atomic import atomic_output
 from fapstream._engine import Block, block_of, decode
 from fapstream._lines import DEFAULT_FPS, Frame, Header, LineDecoder
-from fapstream._source import Input, Source, open_pieces, whole_lines
+from fapstream._source import Source, open_pieces, whole_lines
 from fapstream.errors import FapFormatError, FapFormatWarning, Problem
 from fapstream.stream import FapStream, Variant
 from fapstream.tables import FAPS, NUM_FAPS
@@ -60,35 +60,27 @@ def read(
     FapFormatError
         With the file name, the line and what was expected; also for a compressed or UTF-16 file.
     """
-    opened = open_pieces(source, text)
-    try:
-        stream, problems = _read_opened(opened, strict, v20_scaling, kernel=True)
-    finally:
-        opened.close()
+    stream, problems = _read(source, text, strict, v20_scaling, kernel=True)
     for problem in problems:
         warnings.warn(str(problem), FapFormatWarning, stacklevel=2)
     return stream
 
 
-def _read_opened(
-    opened: Input, strict: bool, v20_scaling: bool, kernel: bool
+def _read(
+    source: Source | None, text: str | None, strict: bool, v20_scaling: bool, kernel: bool
 ) -> tuple[FapStream, list[Problem]]:
-    # Read in pieces, like iter_frames: the file's text is never in memory whole, only the arrays.
+    """The stream and the warnings to give; ``kernel=False`` for the line decoder alone."""
+    opened = open_pieces(source, text)
     warned: list[Problem] = []
     decoder = LineDecoder(
         opened.filename, strict=strict, v20_scaling=v20_scaling, report=_warnings_into(warned)
     )
-    parts = list(decode(whole_lines(opened.pieces), decoder, opened.decode_line, kernel=kernel))
+    # Read in pieces, like iter_frames: the file's text is never in memory whole, only the arrays.
+    try:
+        parts = list(decode(whole_lines(opened.pieces), decoder, opened.decode_line, kernel=kernel))
+    finally:
+        opened.close()
     return _stack(parts, decoder.header, decoder.variant), warned
-
-
-def _read_by_lines(
-    content: str, filename: str | None, strict: bool, v20_scaling: bool
-) -> tuple[FapStream, list[Problem]]:
-    """`read` by the line decoder alone: the reference the fast path is tested against."""
-    opened = open_pieces(None, content)
-    opened.filename = filename
-    return _read_opened(opened, strict, v20_scaling, kernel=False)
 
 
 def _warnings_into(found: list[Problem]):

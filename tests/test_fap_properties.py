@@ -11,7 +11,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 import fapstream
-from fapstream import FapFormatError, FapStream
+from fapstream import FapFormatError, FapStream, _ways
 
 
 @st.composite
@@ -148,7 +148,7 @@ def test_fast_reader_and_line_decoder_agree(edits):
         except FapFormatError as error:
             whole = error
         try:
-            slow = fapstream.io._read_by_lines(text, "<text>", False, False)[0]
+            slow = _ways.by_lines(text=text)
         except FapFormatError as error:
             slow = error
     if isinstance(whole, FapFormatError) or isinstance(slow, FapFormatError):

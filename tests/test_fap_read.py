@@ -9,7 +9,7 @@ import pytest
 from fapfiles import fap_text, mask_line
 
 import fapstream
-from fapstream import FapFormatError, FapFormatWarning, FapStream
+from fapstream import FapFormatError, FapFormatWarning, FapStream, _ways
 
 BASIC = [(0, {3: 100, 4: -20}), (1, {3: 200, 4: -40}), (2, {3: 300, 4: -60})]
 
@@ -24,9 +24,9 @@ def both(text: str, **options) -> FapStream:
         assert np.array_equal(frame.values, stream.values[row])
         assert np.array_equal(frame.viseme, stream.viseme[row])
         assert np.array_equal(frame.expression, stream.expression[row])
-    slow, _ = fapstream.io._read_by_lines(
-        text, "<text>", options.get("strict", False), options.get("v20_scaling", False)
-    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        slow = _ways.by_lines(text=text, **options)
     assert slow == stream
     assert slow.variant.deviations() == stream.variant.deviations()
     return stream
