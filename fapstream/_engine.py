@@ -44,11 +44,15 @@ class Block(NamedTuple):
     expression: np.ndarray  # (k, 6) int32
 
     def frames(self) -> Iterator[Frame]:
+        """The rows as frames, each with arrays of its own (so that keeping a few frames does not
+        keep their blocks), the mask read-only as the line decoder's is."""
         rows = zip(self.mask, self.values, self.viseme, self.expression, strict=True)
         for number, line, (mask, values, viseme, expression) in zip(
             self.numbers.tolist(), self.lines.tolist(), rows, strict=True
         ):
-            yield Frame(number, mask, values, viseme, expression, line)
+            mask = mask.copy()
+            mask.setflags(write=False)
+            yield Frame(number, mask, values.copy(), viseme.copy(), expression.copy(), line)
 
 
 def block_of(frames: list[Frame]) -> Block:

@@ -216,3 +216,12 @@ def test_tiny_pieces_decode_like_the_whole_text(size):
 
 
 BASIC_FRAMES = [(n, {3: 10 * n, 4: -n}) for n in range(6)]
+
+
+def test_streamed_frames_own_their_arrays():
+    with kernel_forced():
+        frames = list(fapstream.iter_frames(text=long_text(50)))
+    assert all(f.values.base is None and f.viseme.base is None for f in frames)
+    assert not frames[0].mask.flags.writeable
+    frames[0].values[2] = 12345
+    assert frames[1].values[2] != 12345
