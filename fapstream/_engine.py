@@ -45,14 +45,18 @@ class Block(NamedTuple):
 
     def frames(self) -> Iterator[Frame]:
         """The rows as frames, each with arrays of its own (so that keeping a few frames does not
-        keep their blocks), the mask read-only as the line decoder's is."""
+        keep their block); as the line decoder does, frames with one mask share it, read-only."""
+        masks: dict[bytes, np.ndarray] = {}
         rows = zip(self.mask, self.values, self.viseme, self.expression, strict=True)
         for number, line, (mask, values, viseme, expression) in zip(
             self.numbers.tolist(), self.lines.tolist(), rows, strict=True
         ):
-            mask = mask.copy()
-            mask.setflags(write=False)
-            yield Frame(number, mask, values.copy(), viseme.copy(), expression.copy(), line)
+            key = mask.tobytes()
+            shared = masks.get(key)
+            if shared is None:
+                shared = masks[key] = mask.copy()
+                shared.setflags(write=False)
+            yield Frame(number, shared, values.copy(), viseme.copy(), expression.copy(), line)
 
 
 def block_of(frames: list[Frame]) -> Block:
@@ -80,9 +84,15 @@ def decode(
     """
     engine = _Engine(decoder, decode_line)
     seen = 0
-    for data in chunks:
+    chunks = iter(chunks)
+    data = next(chunks, None)
+    while data is not None:
+        following = next(chunks, None)
         seen += len(data)
-        yield from engine.feed(data, kernel and seen >= KERNEL_MIN_BYTES)
+        yield from engine.feed(data, kernel and seen >= KERNEL_MIN_BYTES, following is None)
+        if following is not None and engine.carry:
+            following = engine.carry + following
+        data = following
     decoder.finish()
 
 
@@ -91,6 +101,7 @@ class _Engine:
         self.decoder = decoder
         self.decode_line = decode_line
         self.line = 0  # the number of the last line decoded
+        self.carry = b""  # the start of a frame that the next chunk completes
         self._kernel = None
         self._state: np.ndarray | None = None
         self._out: tuple[np.ndarray, ...] | None = None
@@ -100,8 +111,13 @@ class _Engine:
         self._pause = 0
         self._next_pause = 1
 
-    def feed(self, data: bytes, use_kernel: bool) -> Iterator[Frame | Block]:
-        """Decode ``data``: whole lines, and (in the last chunk) a last line without its end."""
+    def feed(self, data: bytes, use_kernel: bool, last: bool) -> Iterator[Frame | Block]:
+        """Decode ``data``: whole lines, and (in the last chunk) a last line without its end.
+
+        Where the kernel stops at the chunk's last line (a frame cut in two by the chunk's end),
+        that line is left in ``carry`` for the next chunk, rather than given to the line decoder.
+        """
+        self.carry = b""
         if use_kernel and self._kernel is None:
             from fapstream import _kernel
 
@@ -123,6 +139,10 @@ class _Engine:
                     yield block
                 if not stopped:
                     continue
+                found = _LINE_END.search(data, pos)
+                if not last and found is not None and found.end() == end:
+                    self.carry, self._pause = data[pos:], 0
+                    return
             found = _LINE_END.search(data, pos)
             if found is None:
                 raw, ending, pos = data[pos:], "", end
