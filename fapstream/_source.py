@@ -86,14 +86,10 @@ def _name_of(source) -> str | None:
     return name if isinstance(name, str) else None
 
 
-def _check_arguments(source: Source | None, text: str | None) -> None:
-    if (source is None) == (text is None):
-        raise TypeError("give a path or file object, or text=...")
-
-
 def open_pieces(source: Source | None, text: str | None) -> Input:
     """The source opened for streaming, `PIECE_BYTES` at a time."""
-    _check_arguments(source, text)
+    if (source is None) == (text is None):
+        raise TypeError("give a path or file object, or text=...")
     if text is not None:
         return Input("<text>", iter((_encode(text),)), _decode_own, lambda: None)
     filename = _name_of(source)

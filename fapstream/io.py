@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import io
+import itertools
 import os
 import warnings
 from collections.abc import Iterator
@@ -164,7 +165,7 @@ class FrameReader:
     def __iter__(self) -> Iterator[Frame]:
         try:
             first, self._first = self._first, None
-            parts = self._parts if first is None else _chain(first, self._parts)
+            parts = self._parts if first is None else itertools.chain((first,), self._parts)
             for part in parts:
                 if isinstance(part, Frame):
                     yield part
@@ -183,11 +184,6 @@ class FrameReader:
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def _chain(first, rest):
-    yield first
-    yield from rest
 
 
 def _warn(problem: Problem) -> None:
