@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import zipfile
 import zlib
 from typing import Any
 
 import numpy as np
 
+from afm._npy import NpyError, read_npy
 from afm.errors import AFMFormatError
 from afm.fapu import Fapu
 from afm.model import (
@@ -45,6 +47,14 @@ ARCHIVE_ERRORS = (
     NotImplementedError,
     RuntimeError,
 )
+
+#: Largest magnitude of any number in a model: beyond any face in any unit, and far enough below
+#: float32's 3.4e38 that a sum of many targets cannot overflow.
+MAX_MAGNITUDE = 1e30
+#: FAP values are 32-bit integers: a key beyond this reference could never be reached.
+MAX_REFERENCE = 2.0**31
+#: A channel moves by value * per_unit: with a 32-bit value that stays well below MAX_MAGNITUDE.
+MAX_PER_UNIT = 1e20
 
 # -- writing ---------------------------------------------------------------------------------------
 
@@ -170,7 +180,10 @@ class _Reader:
         return AFMFormatError(message, self.filename)
 
     def array(self, member: Any, dtype: str, shape: tuple, where: str) -> np.ndarray:
-        """Member ``member`` as an array of exactly ``dtype``; ``-1`` in ``shape`` matches any size."""
+        """Member ``member`` as an array of exactly ``dtype``; ``-1`` in ``shape`` matches any size.
+
+        A float array must hold finite numbers of at most `MAX_MAGNITUDE`.
+        """
         if not isinstance(member, str):
             raise self.fail(f"{where}: expected the name of a .npy member, found {member!r}")
         try:
@@ -184,37 +197,27 @@ class _Reader:
             )
         try:
             with self.archive.open(info) as handle:
-                data = handle.read(self.budget + 1)
+                array = read_npy(handle, np.dtype(dtype), shape, self.budget)
+        except NpyError as error:
+            raise self.fail(f"{where}: member {member!r} {error}") from None
         except ARCHIVE_ERRORS as error:
             raise self.fail(f"{where}: member {member!r} is corrupt ({error})") from None
-        if len(data) > self.budget:
-            raise self.fail(f"{where}: member {member!r} unpacks to more than the size limit")
-        self.budget -= len(data)
-        try:
-            array = np.load(io.BytesIO(data), allow_pickle=False)
-        except ValueError as error:
-            if "pickle" in str(error) or "object" in str(error):
-                raise self.fail(
-                    f"{where}: member {member!r} is an object array (refused)"
-                ) from None
+        self.budget -= array.nbytes
+        if array.dtype.kind == "f" and not _within(array):
             raise self.fail(
-                f"{where}: member {member!r} is not a valid .npy array ({error})"
-            ) from None
-        except Exception as error:  # numpy raises several kinds for a broken header
-            raise self.fail(
-                f"{where}: member {member!r} is not a valid .npy array ({error})"
-            ) from None
-        if not isinstance(array, np.ndarray) or array.dtype != np.dtype(dtype):
-            found = getattr(array, "dtype", type(array).__name__)
-            raise self.fail(f"{where}: member {member!r} has dtype {found}, expected {dtype}")
-        if array.ndim != len(shape) or any(
-            s not in (-1, a) for s, a in zip(shape, array.shape, strict=False)
-        ):
-            wanted = "(" + ", ".join("n" if s == -1 else str(s) for s in shape) + ")"
-            raise self.fail(
-                f"{where}: member {member!r} has shape {array.shape}, expected {wanted}"
+                f"{where}: member {member!r} holds a NaN, an infinity or a number beyond "
+                f"{MAX_MAGNITUDE:g}"
             )
         return array
+
+
+def _within(array: np.ndarray) -> bool:
+    # NaN fails the comparison too; chunks keep the temporary small.
+    step = 1 << 16
+    flat = array.reshape(-1)
+    return all(
+        bool(np.all(np.abs(flat[k : k + step]) <= MAX_MAGNITUDE)) for k in range(0, len(flat), step)
+    )
 
 
 def _get(
@@ -250,14 +253,28 @@ def _kind_name(kinds) -> str:
     return " or ".join(names.get(k, k.__name__) for k in kinds)
 
 
+def _number(value: Any, where: str, filename: str, limit: float = MAX_MAGNITUDE) -> float:
+    """A JSON number as a float, finite and at most ``limit`` in magnitude (JSON also gives NaN,
+    Infinity and integers too large for a float)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise AFMFormatError(f"{where}: expected a number, found {value!r:.60}", filename)
+    try:
+        number = float(value)
+    except OverflowError:
+        number = math.inf
+    if not abs(number) <= limit:
+        raise AFMFormatError(
+            f"{where}: expected a finite number of at most {limit:g} in magnitude, "
+            f"found {value!r:.60}",
+            filename,
+        )
+    return number
+
+
 def _vector(value: Any, where: str, filename: str) -> tuple[float, float, float]:
-    if (
-        not isinstance(value, list)
-        or len(value) != 3
-        or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in value)
-    ):
+    if not isinstance(value, list) or len(value) != 3:
         raise AFMFormatError(f"{where}: expected three numbers, found {value!r:.60}", filename)
-    return tuple(float(x) for x in value)
+    return tuple(_number(x, f"{where}[{k}]", filename) for k, x in enumerate(value))
 
 
 def read(
@@ -284,6 +301,9 @@ def _read(
 
     def get(obj, key, kinds, where, optional=False):
         return _get(obj, key, kinds, where, filename, optional)
+
+    def finite(obj, key, where, limit=MAX_MAGNITUDE):
+        return _number(get(obj, key, (int, float), where), f"{where}.{key}", filename, limit)
 
     def jaw_of(entry: dict, where: str) -> tuple[float, float, float]:
         if not has_jaw:
@@ -337,14 +357,14 @@ def _read(
                 colors=colors,
                 material=Material(
                     color=color,
-                    specular=float(get(material, "specular", (int, float), f"{where}.material")),
-                    specular_power=float(
-                        get(material, "specular_power", (int, float), f"{where}.material")
-                    ),
+                    specular=finite(material, "specular", f"{where}.material"),
+                    specular_power=finite(material, "specular_power", f"{where}.material"),
                     texture=texture,
                 ),
             )
         )
+    if not parts:
+        raise reader.fail("parts: the model has no parts (nothing to show)")
     sizes = {p.name: len(p) for p in parts}
     if len(sizes) != len(parts):
         raise reader.fail("parts: two parts share a name")
@@ -366,8 +386,6 @@ def _read(
                 raise reader.fail(
                     f"{at}.indices: a vertex index is out of bounds for part {part!r}"
                 )
-            if not np.all(np.isfinite(deltas)):
-                raise reader.fail(f"{at}.deltas: not finite")
             out[part] = Displacement(indices, deltas)
         return out
 
@@ -378,7 +396,7 @@ def _read(
         keys = []
         for j, key in enumerate(get(entry, "keys", list, where)):
             at = f"{where}.keys[{j}]"
-            reference = float(get(key, "reference", (int, float), at))
+            reference = finite(key, "reference", at, MAX_REFERENCE)
             keys.append(
                 MorphKey(
                     displacements(get(key, "displacements", list, at), f"{at}.displacements"),
@@ -407,7 +425,7 @@ def _read(
                 kind=get(entry, "kind", str, where),
                 axis=_vector(get(entry, "axis", list, where), f"{where}.axis", filename),
                 pivot=_vector(get(entry, "pivot", list, where), f"{where}.pivot", filename),
-                per_unit=float(get(entry, "per_unit", (int, float), where)),
+                per_unit=finite(entry, "per_unit", where, MAX_PER_UNIT),
             )
         )
     jaw = None
@@ -439,12 +457,13 @@ def _read(
         fdps[point] = (value[0], value[1])
     unsupported = {}
     for number, why in get(manifest, "unsupported", dict, "manifest").items():
-        if not number.isdigit() or not isinstance(why, str):
+        if not (number.isascii() and number.isdigit() and len(number) <= 2) or not isinstance(
+            why, str
+        ):
             raise reader.fail(f"unsupported.{number}: expected a FAP number and a reason")
         unsupported[int(number)] = why
     fapu_fields = get(manifest, "fapu", dict, "manifest")
-    for key in fapu_fields:
-        get(fapu_fields, key, (int, float), "fapu")
+    fapu_fields = {key: finite(fapu_fields, key, "fapu") for key in fapu_fields}
     return AnimatableFaceModel(
         parts=parts,
         fdps=fdps,
