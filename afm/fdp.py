@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import os
 import re
-import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass, field
 from pathlib import Path
+from xml.parsers import expat
 
 import numpy as np
 
@@ -27,6 +27,8 @@ from afm.errors import FDPError
 from fapstream._atomic import atomic_output
 
 _NAME = re.compile(r"\d+\.\d+")
+_INDEX = re.compile(r"[0-9]{1,10}")
+_MAX_INDEX = 2**31 - 1
 
 
 @dataclass(frozen=True)
@@ -58,7 +60,14 @@ class Resolved:
 
 
 def read_fdp(path: str | os.PathLike) -> FdpFile:
-    """Read an FDP file: the project's text format, or Xface's XML (``<xfdp>``)."""
+    """Read an FDP file: the project's text format, or Xface's XML (``<xfdp>``).
+
+    Raises `FDPError` (a `ValueError`), naming the file and, where there is one, the line, for
+    anything it cannot use: an unreadable file or XML, a name that is not an MPEG-4 feature
+    point, a point given twice, a vertex index that is not a whole number from 0 to 2**31 - 1 in
+    ASCII digits, a position or FAPU value that is not a finite number, a line of the wrong
+    shape. Whether an index or position lands on the mesh is `resolve_fdps`' check.
+    """
     path = Path(path)
     name = str(path)
     try:
@@ -92,13 +101,8 @@ def parse_fdp_text(text: str, filename: str = "<text>") -> list[FdpEntry]:
             )
         seen[point] = number
         if len(rest) == 1:
-            if not re.fullmatch(r"\d+", rest[0]):
-                raise FDPError(
-                    f"{point}: expected a vertex index (a whole number >= 0), found {rest[0]!r}",
-                    filename,
-                    number,
-                )
-            entries.append(FdpEntry(point, index=int(rest[0]), part=part, line=number))
+            index = _vertex_index(point, rest[0], filename, number)
+            entries.append(FdpEntry(point, index=index, part=part, line=number))
         elif len(rest) == 3:
             try:
                 position = tuple(float(x) for x in rest)
@@ -119,37 +123,75 @@ def parse_fdp_text(text: str, filename: str = "<text>") -> list[FdpEntry]:
     return entries
 
 
+def _vertex_index(point: str, token: str, filename: str, line: int) -> int:
+    # ASCII only: str.isdigit and \d accept "²" and other scripts' digits, which int() refuses or
+    # reads; a Part's indices are int32, and a longer token would hit int()'s digit limit.
+    if not _INDEX.fullmatch(token) or int(token) > _MAX_INDEX:
+        raise FDPError(
+            f"{point}: expected a vertex index (a whole number from 0 to {_MAX_INDEX}), "
+            f"found {token!r:.40}",
+            filename,
+            line,
+        )
+    return int(token)
+
+
 def _check_name(point: str, filename: str, line: int | None) -> None:
     if not _NAME.fullmatch(point) or point not in fapstream.FDPS:
         raise FDPError(f"{point!r} is not an MPEG-4 feature point (2.1 .. 11.6)", filename, line)
 
 
 def _read_xface(text: str, filename: str) -> FdpFile:
-    """Xface's ``.fdp`` (XML, version 0.2): ``<fdp name= index= affects=>`` and ``<fapu .../>``."""
+    """Xface's ``.fdp`` (XML, version 0.2): ``<fdp name= index= affects=>`` and ``<fapu .../>``.
+
+    Read with expat itself rather than ElementTree, which keeps no line numbers for errors.
+    """
+    found: list[tuple[str, dict[str, str], int]] = []
+    parser = expat.ParserCreate()
+
+    def start(tag: str, attributes: dict[str, str]) -> None:
+        if tag in ("fdp", "fapu"):
+            found.append((tag, attributes, parser.CurrentLineNumber))
+
+    parser.StartElementHandler = start
     try:
-        root = ElementTree.fromstring(text)
-    except ElementTree.ParseError as error:
-        raise FDPError(f"not a readable XML file: {error}", filename) from None
+        parser.Parse(text, True)
+    except expat.ExpatError as error:
+        raise FDPError(f"not a readable XML file: {error}", filename, error.lineno) from None
     entries = []
-    seen = set()
-    for element in root.iter("fdp"):
-        point = element.get("name", "")
-        _check_name(point, filename, None)
-        if point in seen:
-            raise FDPError(f"feature point {point} is given twice", filename)
-        seen.add(point)
-        index = element.get("index", "")
-        if not index.isdigit():
-            raise FDPError(f"{point}: index must be a vertex number, found {index!r}", filename)
-        entries.append(FdpEntry(point, index=int(index), part=element.get("affects") or None))
+    seen: dict[str, int] = {}
     fapu = None
-    element = root.find(".//fapu")
-    if element is not None:
-        try:
-            fapu = {key: float(value) for key, value in element.attrib.items()}
-        except ValueError:
-            raise FDPError(f"<fapu> values must be numbers: {element.attrib}", filename) from None
+    for tag, attributes, line in found:
+        if tag == "fapu":
+            if fapu is None:
+                fapu = _xface_fapu(attributes, filename, line)
+            continue
+        point = attributes.get("name", "")
+        _check_name(point, filename, line)
+        if point in seen:
+            raise FDPError(
+                f"feature point {point} is given twice (first at line {seen[point]})",
+                filename,
+                line,
+            )
+        seen[point] = line
+        index = _vertex_index(point, attributes.get("index", ""), filename, line)
+        entries.append(
+            FdpEntry(point, index=index, part=attributes.get("affects") or None, line=line)
+        )
     return FdpFile(filename, entries, fapu)
+
+
+def _xface_fapu(attributes: dict[str, str], filename: str, line: int) -> dict[str, float]:
+    try:
+        fapu = {key: float(value) for key, value in attributes.items()}
+    except ValueError:
+        fapu = {}
+    if len(fapu) != len(attributes) or not all(np.isfinite(list(fapu.values()))):
+        raise FDPError(
+            f"<fapu> values must be finite numbers, found {attributes!r:.80}", filename, line
+        )
+    return fapu
 
 
 def resolve_fdps(

@@ -64,6 +64,11 @@ def test_far_snap_error(tmp_path):
         ("2.1 1 2\n", 1, "found 2 value(s)"),
         ("2.1 a b c\n", 1, "expected x y z"),
         ("2.1 1 part=\n", 1, "part= needs"),
+        ("2.1 3\n2.2 \u00b2\n", 2, "vertex index"),  # "²" passes str.isdigit, fails int()
+        ("2.1 \u0663\n", 1, "vertex index"),  # an Arabic-Indic 3, which int() would read
+        ("2.1 " + "9" * 5000 + "\n", 1, "vertex index"),  # past int()'s 4,300-digit limit
+        ("2.1 2147483648\n", 1, "from 0 to 2147483647"),
+        ("2.1 1e999 0 0\n", 1, "must be finite"),
     ],
 )
 def test_bad_fdp_lines(text, line, words):
@@ -112,6 +117,27 @@ def test_xface_fdp(tmp_path):
     assert afm.Fapu.from_dict(fdp.fapu).MW0 == 50
     with pytest.raises(FDPError, match="not a readable XML"):
         afm.read_fdp(write(tmp_path, "<xfdp><fdp", "broken.fdp"))
+
+
+@pytest.mark.parametrize(
+    ("element", "words"),
+    [
+        ('<fdp name="3.5" index="\u00b2"/>', "vertex index"),  # passes str.isdigit, fails int()
+        ('<fdp name="3.5" index="' + "9" * 5000 + '"/>', "vertex index"),
+        ('<fdp name="3.5"/>', "vertex index"),
+        ('<fdp name="2.1" index="4"/>', "given twice (first at line 3)"),
+        ('<fdp name="12.1" index="4"/>', "not an MPEG-4 feature point"),
+        ('<fapu MW0="nan"/>', "finite numbers"),
+        ('<fapu MW0="wide"/>', "finite numbers"),
+        ("<fdp", "not a readable XML file"),
+    ],
+)
+def test_bad_xface_elements_name_file_and_line(tmp_path, element, words):
+    text = f'<?xml version="1.0"?>\n<xfdp>\n <fdp name="2.1" index="3"/>\n {element}\n</xfdp>\n'
+    with pytest.raises(FDPError) as caught:
+        afm.read_fdp(write(tmp_path, text, "x.fdp"))
+    assert words in str(caught.value) and caught.value.filename.endswith("x.fdp")
+    assert caught.value.line == (5 if element == "<fdp" else 4)
 
 
 def test_fapu_measured_and_missing_points_listed():
