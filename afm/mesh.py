@@ -11,8 +11,11 @@ indices still name the same vertices), and each connected component is reported.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -114,8 +117,6 @@ def read_mesh(path: str | os.PathLike, *, tolerance: float | None = None) -> Imp
 
 
 def _read_obj_bytes(data: bytes, name: str) -> ObjData:
-    import io
-
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
@@ -231,10 +232,24 @@ def _unique_names(names: list[str]) -> list[str]:
 def _parts_from_meshio(path: Path, name: str):
     import meshio
 
+    # meshio prints why each reader failed, and its warnings, to the user's screen, then exits:
+    # what it says goes into the error (or the notes) instead. (numpy's warnings from inside
+    # meshio, such as an ASCII STL's header read as a count, say nothing to the user.)
+    said = io.StringIO()
     try:
-        mesh = meshio.read(path)
+        with (
+            contextlib.redirect_stdout(said),
+            contextlib.redirect_stderr(said),
+            warnings.catch_warnings(),
+        ):
+            warnings.simplefilter("ignore")
+            mesh = meshio.read(path)
     except (Exception, SystemExit) as error:  # meshio raises many kinds, and even exits
-        raise MeshError(f"cannot read this mesh file: {error}", name) from None
+        reason = " ".join(said.getvalue().split()) or (
+            f"{type(error).__name__}" if isinstance(error, SystemExit) else str(error)
+        )
+        raise MeshError(f"cannot read this mesh file: {reason}", name) from None
+    notes = [f"meshio: {line}" for line in said.getvalue().splitlines() if line.strip()]
     points = np.asarray(mesh.points, dtype=np.float64)
     if points.ndim != 2 or points.shape[0] == 0:
         raise MeshError("the mesh has no vertices", name)
@@ -248,9 +263,9 @@ def _parts_from_meshio(path: Path, name: str):
         elif block.type in ("quad", "polygon") or block.type.startswith("polygon"):
             for k in range(1, data.shape[1] - 1):
                 triangles.append(data[:, [0, k, k + 1]])
-    if not triangles:
+    triangles = np.concatenate(triangles).astype(np.int64) if triangles else np.zeros((0, 3))
+    if not len(triangles):  # an OFF file can give a triangle block with no rows
         raise MeshError("the mesh has no triangles or polygons", name)
-    triangles = np.concatenate(triangles).astype(np.int64)
     if triangles.min() < 0 or triangles.max() >= len(points):
         raise MeshError(
             f"a face names vertex {int(triangles.max())}, but the mesh has {len(points)} vertices",
@@ -267,7 +282,7 @@ def _parts_from_meshio(path: Path, name: str):
         uvs=uvs,
         colors=None if colors is None else np.clip(np.round(colors), 0, 255).astype(np.uint8),
     )
-    return [part], [(part.name, i) for i in range(len(points))], []
+    return [part], [(part.name, i) for i in range(len(points))], notes
 
 
 def _point_data(mesh, choices) -> np.ndarray | None:

@@ -142,3 +142,19 @@ def test_candide3_reads_with_its_unused_vertices():
     (part,) = mesh.parts.values()
     assert len(part) == 113 and len(part.triangles) == 184
     assert len(mesh.components) == 1
+
+
+def test_an_off_file_with_vertices_and_no_faces_is_a_mesh_error(tmp_path):
+    path = tmp_path / "points.off"
+    path.write_text("OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n")
+    with pytest.raises(MeshError, match="no triangles"):
+        afm.read_mesh(path)
+
+
+def test_meshio_says_nothing_on_the_screen_and_its_reason_is_in_the_error(tmp_path, capfd):
+    path = tmp_path / "junk.off"
+    path.write_text("not an OFF file\n")
+    with pytest.raises(MeshError, match="Expected the first line to be `OFF`"):
+        afm.read_mesh(path)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
