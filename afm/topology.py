@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from afm._nearby import nearby_groups
+
 
 @dataclass(frozen=True)
 class Welded:
@@ -38,15 +40,16 @@ def weld(
     tolerance: float | None = None,
     sides: np.ndarray | None = None,
 ) -> Welded:
-    """Merge vertices closer than ``tolerance`` (default: 1e-6 of the bounding-box diagonal).
+    """Merge vertices at most ``tolerance`` apart (default: 1e-6 of the bounding-box diagonal).
 
-    The first vertex in file order of each group stands for the group, so a welded vertex keeps the
-    position of a real one. ``sides`` (V,) int keeps apart vertices on different sides of a slit:
-    two vertices with different non-zero sides are never merged (two lips that meet in a row of
-    coincident vertices must stay two lips, though each lip's own seam copies still weld).
+    Merging chains (a vertex close to each of two others joins them), in O(n log n) time for
+    any input (`afm._nearby`: thousands of copies of one vertex cost no more than as many
+    vertices apart). The first vertex in file order of each group stands for the group, so a
+    welded vertex keeps the position of a real one. ``sides`` (V,) int keeps apart vertices on
+    different sides of a slit: two vertices with different non-zero sides are never merged (two
+    lips that meet in a row of coincident vertices must stay two lips, though each lip's own
+    seam copies still weld).
     """
-    from scipy.spatial import cKDTree
-
     vertices = np.asarray(vertices, dtype=np.float64)
     if len(vertices) == 0:
         empty = np.zeros(0, np.int64)
@@ -54,13 +57,7 @@ def weld(
     if tolerance is None:
         diagonal = float(np.linalg.norm(np.ptp(vertices, axis=0)))
         tolerance = 1e-6 * diagonal if diagonal > 0 else 1e-12
-    pairs = cKDTree(vertices).query_pairs(tolerance, output_type="ndarray")
-    if sides is not None and len(pairs):
-        a, b = sides[pairs[:, 0]], sides[pairs[:, 1]]
-        pairs = pairs[(a == 0) | (b == 0) | (a == b)]
-    labels = components(
-        len(vertices), np.column_stack([pairs, pairs[:, :1]]) if len(pairs) else None
-    )
+    labels = nearby_groups(vertices, tolerance, sides)
     # Each group is named by its first vertex in file order.
     first_of_label = np.full(labels.max() + 1, len(vertices), dtype=np.int64)
     np.minimum.at(first_of_label, labels, np.arange(len(vertices)))
