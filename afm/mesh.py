@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from afm._mesh_headers import check_header
 from afm._obj import ObjData, read_obj, write_obj
 from afm.errors import MeshError
 from afm.model import Part
@@ -78,6 +79,7 @@ def read_mesh(path: str | os.PathLike, *, tolerance: float | None = None) -> Imp
 
         parts, file_index, notes = read_gltf_parts(path, name)
     else:
+        check_header(data, path.suffix.lower(), name)
         parts, file_index, notes = _parts_from_meshio(path, name)
     if not parts or all(len(p.triangles) == 0 for p in parts):
         raise MeshError("the mesh has no triangles", name)
@@ -124,7 +126,20 @@ def _read_obj_bytes(data: bytes, name: str) -> ObjData:
     return read_obj(io.StringIO(text), name)
 
 
+def _check_coordinates(points: np.ndarray, name: str, first: int = 0) -> None:
+    """Refuse NaN, infinities and numbers beyond float32's range (a part keeps float32) before
+    they become parts, where numpy would warn of the overflow on the user's screen."""
+    bad = ~(np.abs(points) <= np.finfo(np.float32).max).all(axis=1)
+    if bad.any():
+        raise MeshError(
+            f"vertex {int(np.flatnonzero(bad)[0]) + first} has a NaN or infinite coordinate, "
+            "or one beyond float32's range",
+            name,
+        )
+
+
 def _parts_from_obj(obj: ObjData, name: str):
+    _check_coordinates(obj.vertices, name, first=1)
     notes = []
     groups = [g for g in obj.groups if g.faces]
     if not groups:
@@ -255,6 +270,9 @@ def _parts_from_meshio(path: Path, name: str):
         raise MeshError("the mesh has no vertices", name)
     if points.shape[1] == 2:
         points = np.column_stack([points, np.zeros(len(points))])
+    if points.shape[1] != 3:
+        raise MeshError(f"the mesh's points have {points.shape[1]} coordinates", name)
+    _check_coordinates(points, name)
     triangles = []
     for block in mesh.cells:
         data = np.asarray(block.data)

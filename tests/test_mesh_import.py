@@ -158,3 +158,38 @@ def test_meshio_says_nothing_on_the_screen_and_its_reason_is_in_the_error(tmp_pa
         afm.read_mesh(path)
     out, err = capfd.readouterr()
     assert out == "" and err == ""
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "words"),
+    [
+        # meshio reads on for ever past the end of a header cut short
+        ("cut.off", b"OFF\n# made by hand\n", "OFF header is cut short"),
+        ("cut.ply", b"ply\nformat ascii 1.0\ncomment made", "PLY header is cut short"),
+        ("comment.ply", b"ply\nformat ascii 1.0\ncomment end_header\n", "PLY header is cut short"),
+        # and believes the counts: a billion faces, a billion turns of its loop
+        ("many.off", b"OFF\n3 1000000000 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", "more than a file"),
+        (
+            "many.ply",
+            b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+            b"property float z\nelement face 999999999\nproperty list uchar int vertex_indices\n"
+            b"end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
+            "more than a file",
+        ),
+        # a coordinate float32 cannot hold: refused before numpy warns of the overflow
+        ("far.off", b"OFF\n3 1 0\n0 0 0\n1e39 0 0\n0 1 0\n3 0 1 2\n", "beyond float32"),
+    ],
+)
+def test_headers_meshio_cannot_get_through_are_refused_first(tmp_path, name, content, words):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(MeshError, match=words):
+        afm.read_mesh(path)
+
+
+def test_obj_coordinates_beyond_float32_are_refused_without_a_warning(tmp_path, recwarn):
+    path = tmp_path / "far.obj"
+    path.write_text("v 0 0 0\nv 1e39 0 0\nv 0 1 0\nf 1 2 3\n")
+    with pytest.raises(MeshError, match="vertex 2 has a NaN or infinite coordinate, or one beyond"):
+        afm.read_mesh(path)
+    assert not recwarn.list
