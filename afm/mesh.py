@@ -126,13 +126,13 @@ def _read_obj_bytes(data: bytes, name: str) -> ObjData:
     return read_obj(io.StringIO(text), name)
 
 
-def _check_coordinates(points: np.ndarray, name: str, first: int = 0) -> None:
+def _check_coordinates(points: np.ndarray, name: str, first: int = 0, what: str = "vertex") -> None:
     """Refuse NaN, infinities and numbers beyond float32's range (a part keeps float32) before
     they become parts, where numpy would warn of the overflow on the user's screen."""
     bad = ~(np.abs(points) <= np.finfo(np.float32).max).all(axis=1)
     if bad.any():
         raise MeshError(
-            f"vertex {int(np.flatnonzero(bad)[0]) + first} has a NaN or infinite coordinate, "
+            f"{what} {int(np.flatnonzero(bad)[0]) + first} has a NaN or infinite coordinate, "
             "or one beyond float32's range",
             name,
         )
@@ -140,6 +140,7 @@ def _check_coordinates(points: np.ndarray, name: str, first: int = 0) -> None:
 
 def _parts_from_obj(obj: ObjData, name: str):
     _check_coordinates(obj.vertices, name, first=1)
+    _check_coordinates(obj.uvs, name, first=1, what="texture coordinate")
     notes = []
     groups = [g for g in obj.groups if g.faces]
     if not groups:
@@ -275,12 +276,18 @@ def _parts_from_meshio(path: Path, name: str):
     _check_coordinates(points, name)
     triangles = []
     for block in mesh.cells:
+        if not (block.type in ("triangle", "quad") or block.type.startswith("polygon")):
+            continue
         data = np.asarray(block.data)
-        if block.type == "triangle":
-            triangles.append(data)
-        elif block.type in ("quad", "polygon") or block.type.startswith("polygon"):
-            for k in range(1, data.shape[1] - 1):
-                triangles.append(data[:, [0, k, k + 1]])
+        # meshio gives a PLY face of two corners as a "triangle" of two columns
+        if data.ndim != 2 or data.shape[1] < 3 or data.dtype.kind not in "iu":
+            raise MeshError(
+                f"a face ({block.type}) lists {data.shape[-1] if data.ndim else 0} vertex "
+                "indices: a face needs at least 3 (whole numbers)",
+                name,
+            )
+        for k in range(1, data.shape[1] - 1):  # a fan (a triangle is its own)
+            triangles.append(data[:, [0, k, k + 1]])
     triangles = np.concatenate(triangles).astype(np.int64) if triangles else np.zeros((0, 3))
     if not len(triangles):  # an OFF file can give a triangle block with no rows
         raise MeshError("the mesh has no triangles or polygons", name)
@@ -290,7 +297,12 @@ def _parts_from_meshio(path: Path, name: str):
             name,
         )
     uvs = _point_data(mesh, (("s", "t"), ("u", "v"), ("texture_u", "texture_v")))
+    if uvs is not None:
+        _check_coordinates(uvs, name, what="texture coordinate")
     colors = _point_data(mesh, (("red", "green", "blue"),))
+    if colors is not None and not np.all(np.isfinite(colors)):
+        notes.append("vertex colours ignored: some are NaN or infinite")
+        colors = None
     if colors is not None and colors.max() <= 1.0:
         colors = colors * 255
     part = Part(

@@ -193,3 +193,22 @@ def test_obj_coordinates_beyond_float32_are_refused_without_a_warning(tmp_path, 
     with pytest.raises(MeshError, match="vertex 2 has a NaN or infinite coordinate, or one beyond"):
         afm.read_mesh(path)
     assert not recwarn.list
+
+
+def test_a_ply_face_of_two_corners_is_a_mesh_error(tmp_path):
+    # meshio gives it as a "triangle" block of two columns beside the real triangles
+    path = tmp_path / "two.ply"
+    path.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+        "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n"
+        "0 0 0\n1 0 0\n1 1 0\n0 1 0\n3 0 1\n3 0 2 3\n"
+    )
+    with pytest.raises(MeshError, match="a face needs at least 3"):
+        afm.read_mesh(path)
+
+
+def test_texture_coordinates_beyond_float32_are_refused(tmp_path):
+    path = tmp_path / "uv.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt nan 1\nvt 1e39 0\nf 1/1 2/2 3/3\n")
+    with pytest.raises(MeshError, match="texture coordinate 2 has a NaN"):
+        afm.read_mesh(path)
