@@ -62,9 +62,14 @@ def read_mesh(path: str | os.PathLike, *, tolerance: float | None = None) -> Imp
 
     OBJ is read by the project (each ``o``/``g`` section is a part), glTF too (.glb, .gltf: each
     mesh node is a part, node transforms applied; `afm.gltf_read`); other formats go through
-    meshio (PLY, STL, OFF, VTK, VTU, ...) and give one part named after the file. Raises `MeshError` for a
-    file that cannot be read, an empty mesh, NaN or infinite coordinates, or a face that names a
-    vertex that does not exist.
+    meshio (PLY, STL, OFF, VTK, VTU, ...) and give one part named after the file (what meshio
+    prints goes into the error or the notes, not onto the screen).
+
+    Raises `MeshError` (a `ValueError`), naming the file and, for OBJ, the line, for a file that
+    cannot be read, an empty mesh, a NaN or infinite coordinate or one beyond float32's range
+    (vertices and texture coordinates), a face of fewer than three corners or one that names a
+    vertex that does not exist, and an OFF or PLY header cut short or claiming more elements than
+    the file can hold. Welding the parts' seams takes near-linear time in any input.
     """
     path = Path(path)
     name = str(path)
