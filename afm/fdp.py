@@ -71,9 +71,13 @@ def read_fdp(path: str | os.PathLike) -> FdpFile:
     path = Path(path)
     name = str(path)
     try:
-        text = path.read_text(encoding="utf-8-sig", errors="replace")
+        data = path.read_bytes()
     except OSError as error:
         raise FDPError(f"cannot read: {error.strerror}", name) from None
+    # UTF-16 would otherwise read as a first "point" of garbled bytes
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff") or b"\x00" in data[:4096]:
+        raise FDPError("UTF-16 text or a binary file, not UTF-8 text: save it as UTF-8", name)
+    text = data.decode("utf-8-sig", errors="replace")
     if text.lstrip().startswith("<"):
         return _read_xface(text, name)
     return FdpFile(name, parse_fdp_text(text, name))

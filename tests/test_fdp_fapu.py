@@ -175,3 +175,11 @@ def test_candide3_feature_points_and_fapu():
     # the .fdp header states MW0=0.492, MNS0=0.196 (vertex points, so equal after snapping)
     assert abs(fapu.MW0 - 0.492) < 1e-6
     assert abs(fapu.MNS0 - 0.196) < 1e-6
+
+
+@pytest.mark.parametrize("encoding", ["utf-16", "utf-16-le", "utf-16-be"])
+def test_utf16_files_are_named_as_such(tmp_path, encoding):
+    path = tmp_path / "wide.fdp"
+    path.write_bytes("2.1 3\n3.5 1 part=eye_l\n".encode(encoding))
+    with pytest.raises(FDPError, match="UTF-16 text or a binary file.*save it as UTF-8"):
+        afm.read_fdp(path)
