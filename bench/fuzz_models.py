@@ -66,6 +66,13 @@ def _truncate(data: bytes, rng: random.Random) -> bytes:
     return data[: rng.randrange(len(data) + 1)]
 
 
+def _damaged(data: bytes, rng: random.Random, kind: float, flips: float, cuts: float):
+    """Flipped bytes for ``kind`` below ``flips``, a truncation below ``cuts``, else None."""
+    if kind < flips:
+        return _flip_bytes(data, rng)
+    return _truncate(data, rng) if kind < cuts else None
+
+
 # -- .afm: zip-level and manifest-level --------------------------------------------------------------
 
 
@@ -219,10 +226,9 @@ def _huge_member(rng: random.Random) -> bytes:
 def mutate_afm(data: bytes, rng: random.Random) -> bytes:
     """One hostile variant of an .afm file."""
     kind = rng.random()
-    if kind < 0.08:
-        return _flip_bytes(data, rng)
-    if kind < 0.12:
-        return _truncate(data, rng)
+    damaged = _damaged(data, rng, kind, 0.08, 0.12)
+    if damaged is not None:
+        return damaged
     members, manifest = _unpacked(data)
     members = dict(members)
     manifest = json.loads(json.dumps(manifest))
@@ -274,11 +280,9 @@ def mutate_fdp(data: bytes, rng: random.Random) -> bytes:
     text = data.decode("utf-8", "replace")
     if rng.random() < 0.4 and not text.lstrip().startswith("<"):
         text = _xface(text)
-    kind = rng.random()
-    if kind < 0.15:
-        return _flip_bytes(text.encode(), rng)
-    if kind < 0.25:
-        return _truncate(text.encode(), rng)
+    damaged = _damaged(text.encode(), rng, rng.random(), 0.15, 0.25)
+    if damaged is not None:
+        return damaged
     lines = text.splitlines()
     for _ in range(rng.randint(1, 3)):
         if not lines:
@@ -423,11 +427,9 @@ def _mutate_binary_stl(data: bytes, rng: random.Random) -> bytes:
 
 def mutate_mesh(data: bytes, rng: random.Random) -> bytes:
     """One hostile variant of a mesh file in any of the fuzzed formats."""
-    kind = rng.random()
-    if kind < 0.15:
-        return _flip_bytes(data, rng)
-    if kind < 0.25:
-        return _truncate(data, rng)
+    damaged = _damaged(data, rng, rng.random(), 0.15, 0.25)
+    if damaged is not None:
+        return damaged
     if data.startswith(b"AFMFUZZSTL") or (data.startswith(b"ply") and b"binary" in data[:200]):
         return (
             _mutate_binary_stl(data, rng)

@@ -144,13 +144,6 @@ def test_candide3_reads_with_its_unused_vertices():
     assert len(mesh.components) == 1
 
 
-def test_an_off_file_with_vertices_and_no_faces_is_a_mesh_error(tmp_path):
-    path = tmp_path / "points.off"
-    path.write_text("OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n")
-    with pytest.raises(MeshError, match="no triangles"):
-        afm.read_mesh(path)
-
-
 def test_meshio_says_nothing_on_the_screen_and_its_reason_is_in_the_error(tmp_path, capfd):
     path = tmp_path / "junk.off"
     path.write_text("not an OFF file\n")
@@ -163,6 +156,8 @@ def test_meshio_says_nothing_on_the_screen_and_its_reason_is_in_the_error(tmp_pa
 @pytest.mark.parametrize(
     ("name", "content", "words"),
     [
+        # vertices and no faces: meshio gives a triangle block of no rows
+        ("points.off", b"OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n", "no triangles"),
         # meshio reads on for ever past the end of a header cut short
         ("cut.off", b"OFF\n# made by hand\n", "OFF header is cut short"),
         ("cut.ply", b"ply\nformat ascii 1.0\ncomment made", "PLY header is cut short"),
@@ -180,7 +175,7 @@ def test_meshio_says_nothing_on_the_screen_and_its_reason_is_in_the_error(tmp_pa
         ("far.off", b"OFF\n3 1 0\n0 0 0\n1e39 0 0\n0 1 0\n3 0 1 2\n", "beyond float32"),
     ],
 )
-def test_headers_meshio_cannot_get_through_are_refused_first(tmp_path, name, content, words):
+def test_off_and_ply_files_meshio_cannot_handle_are_mesh_errors(tmp_path, name, content, words):
     path = tmp_path / name
     path.write_bytes(content)
     with pytest.raises(MeshError, match=words):
