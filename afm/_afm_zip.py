@@ -464,7 +464,7 @@ def _read(
         unsupported[int(number)] = why
     fapu_fields = get(manifest, "fapu", dict, "manifest")
     fapu_fields = {key: finite(fapu_fields, key, "fapu") for key in fapu_fields}
-    return AnimatableFaceModel(
+    model = AnimatableFaceModel(
         parts=parts,
         fdps=fdps,
         fapu=Fapu.from_dict(fapu_fields),
@@ -479,3 +479,7 @@ def _read(
         unsupported=unsupported,
         provenance=get(manifest, "provenance", dict, "manifest"),
     )
+    # The player starts from the skin (contact, regions): a model without one cannot play.
+    if not any(p.role == "skin" for p in parts) and "2.1" not in fdps:
+        raise reader.fail("parts: no part has the role 'skin' (and no feature point 2.1 names one)")
+    return model

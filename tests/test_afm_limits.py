@@ -103,6 +103,17 @@ def test_a_model_without_parts_is_refused_at_load():
         load_bytes(with_manifest(BASE, empty))
 
 
+def test_a_model_without_a_skin_is_refused_at_load():
+    # the player starts from the skin: Rig failed on it with "the model has no skin part"
+    def skinless(manifest):
+        for part in manifest["parts"]:
+            part["role"] = "other"
+        manifest["fdps"].pop("2.1")
+
+    with pytest.raises(AFMFormatError, match="no part has the role 'skin'"):
+        load_bytes(with_manifest(BASE, skinless))
+
+
 def test_an_unsupported_fap_named_by_a_non_ascii_digit_is_refused():
     data = with_manifest(BASE, lambda m: m["unsupported"].update({"²": "squared"}))
     with pytest.raises(AFMFormatError, match=r"unsupported\.²"):
