@@ -132,8 +132,14 @@ def _mutate_manifest(manifest: dict, members: dict[str, bytes], rng: random.Rand
         numbers = [(p, v) for p, v in leaves if isinstance(v, (int, float))]
         path, value = rng.choice(numbers or leaves)
         _set(manifest, path, _odd_value(rng))
-    elif kind < 0.6:
+    elif kind < 0.52:
         _set(manifest, path, _odd_value(rng))
+    elif kind < 0.6:  # a string that makes sense elsewhere: another role, part or member name
+        strings = [(p, v) for p, v in leaves if isinstance(v, str)]
+        if strings:
+            path, _ = rng.choice(strings)
+            words = [v for _, v in strings] + list(afm.ROLES)
+            _set(manifest, path, rng.choice(words))
     elif kind < 0.75:  # a field gone, or one more
         parent = manifest
         for key in path[:-1]:
