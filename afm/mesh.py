@@ -266,8 +266,12 @@ def _parts_from_meshio(path: Path, name: str):
             warnings.simplefilter("ignore")
             mesh = meshio.read(path)
     except (Exception, SystemExit) as error:  # meshio raises many kinds, and even exits
-        reason = " ".join(said.getvalue().split()) or (
-            f"{type(error).__name__}" if isinstance(error, SystemExit) else str(error)
+        said_text = " ".join(said.getvalue().split())
+        # some of meshio's checks are bare asserts, which say nothing
+        reason = said_text or (
+            str(error)
+            if str(error) and not isinstance(error, SystemExit)
+            else f"meshio failed ({type(error).__name__})"
         )
         raise MeshError(f"cannot read this mesh file: {reason}", name) from None
     notes = [f"meshio: {line}" for line in said.getvalue().splitlines() if line.strip()]

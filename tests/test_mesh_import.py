@@ -207,3 +207,10 @@ def test_texture_coordinates_beyond_float32_are_refused(tmp_path):
     path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt nan 1\nvt 1e39 0\nf 1/1 2/2 3/3\n")
     with pytest.raises(MeshError, match="texture coordinate 2 has a NaN"):
         afm.read_mesh(path)
+
+
+def test_a_bare_assert_in_meshio_still_says_something(tmp_path):
+    path = tmp_path / "nameless.ply"  # a property without a name trips an assert in meshio
+    path.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float\nend_header\n")
+    with pytest.raises(MeshError, match=r"meshio failed \(AssertionError\)"):
+        afm.read_mesh(path)
