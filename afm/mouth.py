@@ -41,6 +41,8 @@ def lip_sides(
     height = np.zeros(len(vertices))  # of the slit line under each vertex
     for a, b in zip(chain[:-1], chain[1:], strict=True):
         ab = b - a
+        if not ab @ ab > 0:  # two points of the chain at one place: no segment between them
+            continue
         t = np.clip((vertices - a) @ ab / (ab @ ab), 0.0, 1.0)
         foot = a + t[:, None] * ab
         close = np.linalg.norm(vertices - foot, axis=1) < tolerance
