@@ -49,7 +49,7 @@ def load(
     wrong: not a zip, truncated, a missing or corrupt member, a wrong shape or dtype, an index
     out of bounds, an object array, an oversized member, a number that is NaN, infinite or
     beyond 1e30 (a key reference beyond 2**31, a ``per_unit`` beyond 1e20), a model without
-    parts, a format version newer than this afmplay reads.
+    parts or without a skin, a format version newer than this afmplay reads.
     """
     filename = str(
         os.fspath(source)
