@@ -11,13 +11,17 @@ indices still name the same vertices), and each connected component is reported.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
+import io
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from afm._mesh_headers import check_header
 from afm._obj import ObjData, read_obj, write_obj
 from afm.errors import MeshError
 from afm.model import Part
@@ -58,9 +62,14 @@ def read_mesh(path: str | os.PathLike, *, tolerance: float | None = None) -> Imp
 
     OBJ is read by the project (each ``o``/``g`` section is a part), glTF too (.glb, .gltf: each
     mesh node is a part, node transforms applied; `afm.gltf_read`); other formats go through
-    meshio (PLY, STL, OFF, VTK, VTU, ...) and give one part named after the file. Raises `MeshError` for a
-    file that cannot be read, an empty mesh, NaN or infinite coordinates, or a face that names a
-    vertex that does not exist.
+    meshio (PLY, STL, OFF, VTK, VTU, ...) and give one part named after the file (what meshio
+    prints goes into the error or the notes, not onto the screen).
+
+    Raises `MeshError` (a `ValueError`), naming the file and, for OBJ, the line, for a file that
+    cannot be read, an empty mesh, a NaN or infinite coordinate or one beyond float32's range
+    (vertices and texture coordinates), a face of fewer than three corners or one that names a
+    vertex that does not exist, and an OFF or PLY header cut short or claiming more elements than
+    the file can hold. Welding the parts' seams takes near-linear time in any input.
     """
     path = Path(path)
     name = str(path)
@@ -75,6 +84,7 @@ def read_mesh(path: str | os.PathLike, *, tolerance: float | None = None) -> Imp
 
         parts, file_index, notes = read_gltf_parts(path, name)
     else:
+        check_header(data, path.suffix.lower(), name)
         parts, file_index, notes = _parts_from_meshio(path, name)
     if not parts or all(len(p.triangles) == 0 for p in parts):
         raise MeshError("the mesh has no triangles", name)
@@ -114,8 +124,6 @@ def read_mesh(path: str | os.PathLike, *, tolerance: float | None = None) -> Imp
 
 
 def _read_obj_bytes(data: bytes, name: str) -> ObjData:
-    import io
-
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
@@ -123,7 +131,21 @@ def _read_obj_bytes(data: bytes, name: str) -> ObjData:
     return read_obj(io.StringIO(text), name)
 
 
+def _check_coordinates(points: np.ndarray, name: str, first: int = 0, what: str = "vertex") -> None:
+    """Refuse NaN, infinities and numbers beyond float32's range (a part keeps float32) before
+    they become parts, where numpy would warn of the overflow on the user's screen."""
+    bad = ~(np.abs(points) <= np.finfo(np.float32).max).all(axis=1)
+    if bad.any():
+        raise MeshError(
+            f"{what} {int(np.flatnonzero(bad)[0]) + first} has a NaN or infinite coordinate, "
+            "or one beyond float32's range",
+            name,
+        )
+
+
 def _parts_from_obj(obj: ObjData, name: str):
+    _check_coordinates(obj.vertices, name, first=1)
+    _check_coordinates(obj.uvs, name, first=1, what="texture coordinate")
     notes = []
     groups = [g for g in obj.groups if g.faces]
     if not groups:
@@ -231,33 +253,65 @@ def _unique_names(names: list[str]) -> list[str]:
 def _parts_from_meshio(path: Path, name: str):
     import meshio
 
+    # meshio prints why each reader failed, and its warnings, to the user's screen, then exits:
+    # what it says goes into the error (or the notes) instead. (numpy's warnings from inside
+    # meshio, such as an ASCII STL's header read as a count, say nothing to the user.)
+    said = io.StringIO()
     try:
-        mesh = meshio.read(path)
+        with (
+            contextlib.redirect_stdout(said),
+            contextlib.redirect_stderr(said),
+            warnings.catch_warnings(),
+        ):
+            warnings.simplefilter("ignore")
+            mesh = meshio.read(path)
     except (Exception, SystemExit) as error:  # meshio raises many kinds, and even exits
-        raise MeshError(f"cannot read this mesh file: {error}", name) from None
+        said_text = " ".join(said.getvalue().split())
+        # some of meshio's checks are bare asserts, which say nothing
+        reason = said_text or (
+            str(error)
+            if str(error) and not isinstance(error, SystemExit)
+            else f"meshio failed ({type(error).__name__})"
+        )
+        raise MeshError(f"cannot read this mesh file: {reason}", name) from None
+    notes = [f"meshio: {line}" for line in said.getvalue().splitlines() if line.strip()]
     points = np.asarray(mesh.points, dtype=np.float64)
     if points.ndim != 2 or points.shape[0] == 0:
         raise MeshError("the mesh has no vertices", name)
     if points.shape[1] == 2:
         points = np.column_stack([points, np.zeros(len(points))])
+    if points.shape[1] != 3:
+        raise MeshError(f"the mesh's points have {points.shape[1]} coordinates", name)
+    _check_coordinates(points, name)
     triangles = []
     for block in mesh.cells:
+        if not (block.type in ("triangle", "quad") or block.type.startswith("polygon")):
+            continue
         data = np.asarray(block.data)
-        if block.type == "triangle":
-            triangles.append(data)
-        elif block.type in ("quad", "polygon") or block.type.startswith("polygon"):
-            for k in range(1, data.shape[1] - 1):
-                triangles.append(data[:, [0, k, k + 1]])
-    if not triangles:
+        # meshio gives a PLY face of two corners as a "triangle" of two columns
+        if data.ndim != 2 or data.shape[1] < 3 or data.dtype.kind not in "iu":
+            raise MeshError(
+                f"a face ({block.type}) lists {data.shape[-1] if data.ndim else 0} vertex "
+                "indices: a face needs at least 3 (whole numbers)",
+                name,
+            )
+        for k in range(1, data.shape[1] - 1):  # a fan (a triangle is its own)
+            triangles.append(data[:, [0, k, k + 1]])
+    triangles = np.concatenate(triangles).astype(np.int64) if triangles else np.zeros((0, 3))
+    if not len(triangles):  # an OFF file can give a triangle block with no rows
         raise MeshError("the mesh has no triangles or polygons", name)
-    triangles = np.concatenate(triangles).astype(np.int64)
     if triangles.min() < 0 or triangles.max() >= len(points):
         raise MeshError(
             f"a face names vertex {int(triangles.max())}, but the mesh has {len(points)} vertices",
             name,
         )
     uvs = _point_data(mesh, (("s", "t"), ("u", "v"), ("texture_u", "texture_v")))
+    if uvs is not None:
+        _check_coordinates(uvs, name, what="texture coordinate")
     colors = _point_data(mesh, (("red", "green", "blue"),))
+    if colors is not None and not np.all(np.isfinite(colors)):
+        notes.append("vertex colours ignored: some are NaN or infinite")
+        colors = None
     if colors is not None and colors.max() <= 1.0:
         colors = colors * 255
     part = Part(
@@ -267,7 +321,7 @@ def _parts_from_meshio(path: Path, name: str):
         uvs=uvs,
         colors=None if colors is None else np.clip(np.round(colors), 0, 255).astype(np.uint8),
     )
-    return [part], [(part.name, i) for i in range(len(points))], []
+    return [part], [(part.name, i) for i in range(len(points))], notes
 
 
 def _point_data(mesh, choices) -> np.ndarray | None:

@@ -142,3 +142,75 @@ def test_candide3_reads_with_its_unused_vertices():
     (part,) = mesh.parts.values()
     assert len(part) == 113 and len(part.triangles) == 184
     assert len(mesh.components) == 1
+
+
+def test_meshio_says_nothing_on_the_screen_and_its_reason_is_in_the_error(tmp_path, capfd):
+    path = tmp_path / "junk.off"
+    path.write_text("not an OFF file\n")
+    with pytest.raises(MeshError, match="Expected the first line to be `OFF`"):
+        afm.read_mesh(path)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "words"),
+    [
+        # vertices and no faces: meshio gives a triangle block of no rows
+        ("points.off", b"OFF\n3 0 0\n0 0 0\n1 0 0\n0 1 0\n", "no triangles"),
+        # meshio reads on for ever past the end of a header cut short
+        ("cut.off", b"OFF\n# made by hand\n", "OFF header is cut short"),
+        ("cut.ply", b"ply\nformat ascii 1.0\ncomment made", "PLY header is cut short"),
+        ("comment.ply", b"ply\nformat ascii 1.0\ncomment end_header\n", "PLY header is cut short"),
+        # and believes the counts: a billion faces, a billion turns of its loop
+        ("many.off", b"OFF\n3 1000000000 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", "more than a file"),
+        (
+            "many.ply",
+            b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+            b"property float z\nelement face 999999999\nproperty list uchar int vertex_indices\n"
+            b"end_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n",
+            "more than a file",
+        ),
+        # a coordinate float32 cannot hold: refused before numpy warns of the overflow
+        ("far.off", b"OFF\n3 1 0\n0 0 0\n1e39 0 0\n0 1 0\n3 0 1 2\n", "beyond float32"),
+    ],
+)
+def test_off_and_ply_files_meshio_cannot_handle_are_mesh_errors(tmp_path, name, content, words):
+    path = tmp_path / name
+    path.write_bytes(content)
+    with pytest.raises(MeshError, match=words):
+        afm.read_mesh(path)
+
+
+def test_obj_coordinates_beyond_float32_are_refused_without_a_warning(tmp_path, recwarn):
+    path = tmp_path / "far.obj"
+    path.write_text("v 0 0 0\nv 1e39 0 0\nv 0 1 0\nf 1 2 3\n")
+    with pytest.raises(MeshError, match="vertex 2 has a NaN or infinite coordinate, or one beyond"):
+        afm.read_mesh(path)
+    assert not recwarn.list
+
+
+def test_a_ply_face_of_two_corners_is_a_mesh_error(tmp_path):
+    # meshio gives it as a "triangle" block of two columns beside the real triangles
+    path = tmp_path / "two.ply"
+    path.write_text(
+        "ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\n"
+        "property float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n"
+        "0 0 0\n1 0 0\n1 1 0\n0 1 0\n3 0 1\n3 0 2 3\n"
+    )
+    with pytest.raises(MeshError, match="a face needs at least 3"):
+        afm.read_mesh(path)
+
+
+def test_texture_coordinates_beyond_float32_are_refused(tmp_path):
+    path = tmp_path / "uv.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nvt 0 0\nvt nan 1\nvt 1e39 0\nf 1/1 2/2 3/3\n")
+    with pytest.raises(MeshError, match="texture coordinate 2 has a NaN"):
+        afm.read_mesh(path)
+
+
+def test_a_bare_assert_in_meshio_still_says_something(tmp_path):
+    path = tmp_path / "nameless.ply"  # a property without a name trips an assert in meshio
+    path.write_text("ply\nformat ascii 1.0\nelement vertex 3\nproperty float\nend_header\n")
+    with pytest.raises(MeshError, match=r"meshio failed \(AssertionError\)"):
+        afm.read_mesh(path)
