@@ -80,7 +80,9 @@ def test_cases_are_made_again_from_their_seed_and_number():
 
 def test_targets_are_listed():
     result = fuzz("--list")
-    assert result.returncode == 0 and result.stdout.startswith("fap: ")
+    listed = {line.split(":")[0] for line in result.stdout.splitlines()}
+    # the fap target, and the models' targets that bench/fuzz_models.py adds
+    assert result.returncode == 0 and {"fap", "afm", "fdp", "mesh"} <= listed
 
 
 def test_workers_die_with_their_parent(tmp_path):
