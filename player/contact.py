@@ -320,6 +320,8 @@ def _across(x: np.ndarray, triangles: np.ndarray, points, mw0: float) -> _Across
     faces = np.cross(b - a, c - a)
     faces /= np.maximum(np.linalg.norm(faces, axis=1, keepdims=True), 1e-300)
     near = np.flatnonzero(np.isin(t, region).all(axis=1))
+    if not len(near):  # feature points that frame no tissue (a damaged model): nothing across
+        return _Across.none()
     vertex, triangle, weights, least = [], [], [], []
     for start in range(0, len(region), 256):
         chunk = region[start : start + 256]

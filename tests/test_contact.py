@@ -59,3 +59,21 @@ def test_a_frame_with_nothing_to_correct_is_unchanged_bit_for_bit(rigs, faps):
 def test_the_neutral_face_is_left_alone(rigs):
     on, _, _ = rigs
     assert np.array_equal(on.positions(np.zeros(68), NO_VISEME, NO_EXPRESSION), on.neutral)
+
+
+def test_lip_points_that_frame_no_tissue_give_no_contact_across_the_lips():
+    # Found by bench/fuzz.py: a model whose lip points lie where no skin triangle is (its
+    # vertices damaged) made the contact tables fail with numpy's "argmin of an empty sequence".
+    from player.contact import _across
+
+    # two vertices by the lips, but no triangle wholly there
+    x = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 900.0, 0.0], [1.0, 900.0, 0.0]])
+    triangles = np.array([[0, 1, 2], [1, 3, 2]])
+    lips = {
+        "2.2": [0.0, 1.0, 0.0],
+        "2.3": [0.0, -1.0, 0.0],
+        "2.4": [20.0, 0, 0],
+        "2.5": [-20.0, 0, 0],
+    }
+    across = _across(x, triangles, {n: np.array(p) for n, p in lips.items()}, 50.0)
+    assert len(across.vertex) == 0
