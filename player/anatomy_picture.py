@@ -13,7 +13,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from player.picture import png_and_size, save
+from player.picture import png_and_size, polydata, save
 
 LAYER_COLORS = ((0.95, 0.75, 0.6), (0.9, 0.45, 0.35), (0.75, 0.2, 0.25), (0.85, 0.85, 0.8))
 
@@ -27,8 +27,7 @@ def anatomy_picture(anatomy, path: str | Path, size: tuple[int, int] = (1400, 70
 
     layers = anatomy.layers
     w = layers.n_columns
-    faces = np.column_stack([np.full(len(layers.triangles), 3), layers.triangles]).ravel()
-    skin = pv.PolyData(layers.surface, faces)
+    skin = polydata(layers.surface, layers.triangles)
     centre = layers.surface.mean(axis=0)
     extent = float(np.ptp(layers.surface, axis=0).max())
 
@@ -52,12 +51,8 @@ def anatomy_picture(anatomy, path: str | Path, size: tuple[int, int] = (1400, 70
             render_points_as_spheres=True,
         )
     if anatomy.jaw is not None:
-        jaw_faces = np.column_stack(
-            [np.full(len(anatomy.jaw.triangles), 3), anatomy.jaw.triangles]
-        ).ravel()
-        plotter.add_mesh(
-            pv.PolyData(anatomy.jaw.vertices, jaw_faces), color=(0.4, 0.7, 1.0), opacity=0.6
-        )
+        jaw = polydata(anatomy.jaw.vertices, anatomy.jaw.triangles)
+        plotter.add_mesh(jaw, color=(0.4, 0.7, 1.0), opacity=0.6)
         plotter.add_points(
             anatomy.jaw.joints, color=(1.0, 0.9, 0.2), point_size=14, render_points_as_spheres=True
         )

@@ -6,6 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+import numpy as np
 
 
 def png_and_size(output: str, size: str) -> tuple[int, int]:
@@ -17,6 +18,14 @@ def png_and_size(output: str, size: str) -> tuple[int, int]:
     except ValueError:
         raise click.BadParameter(f"expected WxH, got {size!r}", param_hint="--size") from None
     return width, height
+
+
+def polydata(vertices: np.ndarray, triangles: np.ndarray):
+    """A pyvista mesh of (V, 3) vertices and (T, 3) triangles."""
+    import pyvista
+
+    faces = np.column_stack([np.full(len(triangles), 3), triangles]).ravel()
+    return pyvista.PolyData(np.asarray(vertices, np.float64), faces)
 
 
 def save(plotter, path: str | Path) -> None:

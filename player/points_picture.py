@@ -13,7 +13,7 @@ from pathlib import Path
 import click
 import numpy as np
 
-from player.picture import png_and_size, save
+from player.picture import png_and_size, polydata, save
 
 GROUP_COLOURS = {
     "2": (1.0, 0.35, 0.3),
@@ -37,8 +37,8 @@ def points_picture(inputs, path: str | Path, size: tuple[int, int] = (1600, 900)
     import pyvista as pv
 
     skin = inputs.skin
-    faces = np.column_stack([np.full(len(skin.triangles), 3), skin.triangles]).ravel()
-    surface = pv.PolyData(skin.vertices.astype(np.float64), faces)
+    surface = polydata(skin.vertices, skin.triangles)
+    others = [polydata(p.vertices, p.triangles) for p in inputs.parts.values() if p.role != "skin"]
     points = inputs.points
     names = sorted(points, key=lambda n: tuple(int(x) for x in n.split(".")))
     centre = skin.vertices.mean(axis=0).astype(np.float64)
@@ -56,10 +56,8 @@ def points_picture(inputs, path: str | Path, size: tuple[int, int] = (1600, 900)
     for column, (title, direction, shown) in enumerate(views):
         plotter.subplot(0, column)
         plotter.add_mesh(surface, color=(0.86, 0.67, 0.56), opacity=0.55, smooth_shading=True)
-        for part in inputs.parts.values():
-            if part.role != "skin":
-                tri = np.column_stack([np.full(len(part.triangles), 3), part.triangles]).ravel()
-                plotter.add_mesh(pv.PolyData(part.vertices.astype(np.float64), tri), color="white")
+        for other in others:
+            plotter.add_mesh(other, color="white")
         chosen = [n for n in names if shown(n)]
         for group, colour in GROUP_COLOURS.items():
             members = [n for n in chosen if n.split(".")[0] == group]

@@ -72,7 +72,7 @@ SKIN_FDPS = {
     "10.9": 12000, "10.10": 5401, "11.1": 983, "11.2": 248, "11.3": 7018, "11.4": 881,
     "11.5": 881, "11.6": 962,
 }  # fmt: skip
-#: Feature points on the helpers: (helper group, part name, hm08 vertex index).
+#: Feature points on the helpers: (helper group, hm08 vertex index).
 HELPER_FDPS = {
     "9.8": ("helper-upper-teeth", 15087),  # back of the upper incisors' edge
     "9.9": ("helper-upper-teeth", 15079),  # front of the upper incisors, above the edge
@@ -212,10 +212,9 @@ def clear_of(part: Part, skin: Part, clearance: float = 0.5) -> Part:
     of 1%) that keeps every vertex ``clearance`` mm on the open side of the skin."""
     import pyvista
 
-    surface = pyvista.PolyData(
-        skin.vertices.astype(np.float64),
-        np.column_stack([np.full(len(skin.triangles), 3), skin.triangles]).ravel(),
-    )
+    from player.picture import polydata
+
+    surface = polydata(skin.vertices, skin.triangles)
     points = part.vertices.astype(np.float64)
     anchor = np.array([points[:, 0].mean(), points[:, 1].min(), points[:, 2].min()])
     for scale in np.arange(1.0, 0.7, -0.01):

@@ -71,16 +71,13 @@ def test_eyes_sit_under_the_lids_with_an_iris_and_pupil(head):
 
 
 def test_teeth_and_tongue_clear_the_skin_at_rest(head):
-    pyvista = pytest.importorskip("pyvista")
-    skin = head.skin
-    surface = pyvista.PolyData(
-        skin.vertices.astype(np.float64),
-        np.column_stack([np.full(len(skin.triangles), 3), skin.triangles]).ravel(),
-    )
+    from player.picture import polydata
+
+    surface = polydata(head.skin.vertices, head.skin.triangles)
     for part in head.mouth():
-        side = pyvista.PolyData(part.vertices.astype(np.float64)).compute_implicit_distance(
-            surface
-        )["implicit_distance"]
+        side = polydata(part.vertices, np.zeros((0, 3), int)).compute_implicit_distance(surface)[
+            "implicit_distance"
+        ]
         assert side.min() >= 0.45, part.name
 
 

@@ -15,13 +15,12 @@ from pathlib import Path
 
 import numpy as np
 
-from afm.builder.pieces import assign_roles
+from afm.builder.pieces import assign_roles, connected_pieces
 from afm.errors import FDPError, MeshError
 from afm.fapu import Fapu, measure_fapu
 from afm.fdp import read_fdp, resolve_fdps
 from afm.mesh import ImportedMesh, read_mesh
 from afm.model import Part
-from afm.topology import components
 
 
 @dataclass
@@ -220,36 +219,19 @@ def _hash(mesh: ImportedMesh, extra_parts) -> str:
 def _split_skin(parts: dict[str, Part], fdps: dict[str, tuple[str, int]]):
     """The skin is the connected piece that holds 2.1; other pieces of its part become parts."""
     skin_name, chin = fdps["2.1"]
-    part = parts[skin_name]
-    welded = part.welded
-    labels = components(len(welded.vertices), welded.triangles)[welded.representative]
-    pieces = np.unique(labels[np.unique(part.triangles)])
-    notes = []
-    if len(pieces) == 1:
-        parts[skin_name] = part.copy(role="skin")
-        return parts, fdps, notes
-    out = {}
+    split = connected_pieces(parts[skin_name])
+    if len(split) == 1:
+        parts[skin_name] = parts[skin_name].copy(role="skin")
+        return parts, fdps, []
+    split.sort(key=lambda piece: chin not in piece[1])  # the chin's piece first
+    out: dict[str, Part] = {}
     remap: dict[int, tuple[str, int]] = {}
-    order = [labels[chin]] + [p for p in pieces if p != labels[chin]]
-    for k, piece in enumerate(order):
-        keep = np.flatnonzero(labels == piece)
-        local = np.full(len(part), -1, dtype=np.int64)
-        local[keep] = np.arange(len(keep))
-        triangles = part.triangles[(labels[part.triangles] == piece).all(axis=1)]
+    for k, (piece, keep) in enumerate(split):
         name = skin_name if k == 0 else f"{skin_name}.{k}"
-        out[name] = Part(
-            name,
-            part.vertices[keep],
-            local[triangles],
-            role="skin" if k == 0 else "other",
-            uvs=None if part.uvs is None else part.uvs[keep],
-            colors=None if part.colors is None else part.colors[keep],
-        )
-        for old, new in zip(keep.tolist(), range(len(keep)), strict=True):
-            remap[old] = (name, new)
-    notes.append(f"part {skin_name!r} holds {len(pieces)} pieces: the one with 2.1 is the skin")
-    for name, other in parts.items():
-        if name != skin_name:
-            out[name] = other
+        role = "skin" if k == 0 else "other"
+        out[name] = piece.copy(name=name, role=role, material=None)  # the role's own look
+        remap.update({old: (name, new) for new, old in enumerate(keep.tolist())})
+    out.update({name: other for name, other in parts.items() if name != skin_name})
     fdps = {n: (remap[i] if p == skin_name else (p, i)) for n, (p, i) in fdps.items()}
+    notes = [f"part {skin_name!r} holds {len(split)} pieces: the one with 2.1 is the skin"]
     return out, fdps, notes

@@ -88,7 +88,7 @@ def assign_roles(
             part.role = named
             taken.add(named)
             continue
-        split = _pieces(part)
+        split = connected_pieces(part)
         for k, (piece, keep) in enumerate(split):
             label = name if len(split) == 1 else f"{name} piece {k + 1}"
             role, reason = places.role(piece, named)
@@ -119,7 +119,7 @@ def assign_roles(
     return parts, {n: moves.get(at, at) for n, at in fdps.items()}, notes
 
 
-def _pieces(part: Part) -> list[tuple[Part, np.ndarray]]:
+def connected_pieces(part: Part) -> list[tuple[Part, np.ndarray]]:
     """The connected pieces of a part (seam duplicates welded), each a part of its own, with
     the part's vertex indices it holds."""
     welded = part.welded
