@@ -24,6 +24,10 @@ LAZY_COMMANDS = {
         "afm.builder.cli:command",
         "Build an Animatable Face Model from a mesh and its FDPs.",
     ),
+    "build-batch": (
+        "afm.builder.batch_command:command",
+        "Build many models from a job file, here or on a Dask cluster.",
+    ),
     "snapshot": ("player.snapshot:command", "Render a still of one pose of a face model to PNG."),
     "check": (
         "player.check_command:command",

@@ -10,7 +10,7 @@ with visemes, an expression and the head turning. Printed per size:
 * bare pyvista: ``mesh.points[:] = new; plotter.render(); plotter.screenshot()`` on the same
   parts (positions computed beforehand, normals not updated, pyvista's default lights), the
   baseline;
-* afmplay loop: `player.cli.render_video`, what the command runs after loading: blend, update
+* afmplay loop: `player.clip.render_clip`, what the command runs after loading: blend, update
   points and normals, render, read back, stream to ffmpeg (H.264), wait for the file;
 * afmplay command: the installed command in a subprocess, start-up and all.
 
@@ -79,11 +79,11 @@ def bare_pyvista(model, positions, size: tuple[int, int]) -> None:
 
 
 def afmplay_loop(model, stream, size: tuple[int, int], out: Path) -> None:
-    from player.cli import render_video
+    from player.clip import render_clip
     from player.render import RenderOptions
 
     animator = player.Animator(model, stream)
-    render_video(animator, 0, len(animator), RenderOptions(size=size), output=out, quiet=True)
+    render_clip(animator, 0, len(animator), RenderOptions(size=size), output=out)
 
 
 def afmplay_command(face: Path, stream: Path, size: tuple[int, int], out: Path) -> None:

@@ -6,7 +6,6 @@ and option errors answer at once. Library errors become one-line `click.ClickExc
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 import tempfile
@@ -20,12 +19,8 @@ import numpy as np
 
 from fapstream.cli import note_unknown, read_text, speech_options, writable_folder
 from player.cameras import Camera, parse_camera
-from player.render import ANTI_ALIASING, RenderOptions
+from player.render import ANTI_ALIASING, VIDEO_BACKGROUND, RenderOptions, parse_size
 from player.video import DEFAULT_PRESET, DEFAULT_QUALITY, PRESETS
-
-DEFAULT_BACKGROUND = "#292a2d"
-MAX_SIDE = 8192  # beyond what most OpenGL drivers give an offscreen framebuffer
-MIN_SIDE = 16
 
 
 class SizeType(click.ParamType):
@@ -34,18 +29,10 @@ class SizeType(click.ParamType):
     name = "WxH"
 
     def convert(self, value, param, ctx) -> tuple[int, int]:
-        if isinstance(value, tuple):
-            return value
-        text = str(value).strip().lower()
-        parts = text.split("x")
-        if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
-            self.fail(f"{value!r} is not WIDTHxHEIGHT in pixels (e.g. 640x480)", param, ctx)
-        width, height = (int(p) for p in parts)
-        if not (MIN_SIDE <= width <= MAX_SIDE and MIN_SIDE <= height <= MAX_SIDE):
-            self.fail(
-                f"{width}x{height}: each side must be {MIN_SIDE}..{MAX_SIDE} pixels", param, ctx
-            )
-        return width, height
+        try:
+            return parse_size(value)
+        except ValueError as error:
+            self.fail(str(error), param, ctx)
 
 
 class CameraType(click.ParamType):
@@ -123,23 +110,18 @@ def load_stream(path: Path, quiet: bool):
 
 
 def frame_range(animator, start: float, end: float | None) -> tuple[int, int, float]:
-    """(first frame, stop frame, video duration in seconds) for --start/--end.
+    """(first frame, stop frame, video duration in seconds) for --start/--end, or a
+    ClickException."""
+    from player.clip import ClipError
+    from player.clip import frame_range as clip_range
 
-    Both are rounded to whole frames, so the audio can be cut at exactly the first frame's time.
-    """
-    fps, total, duration = animator.fps, len(animator), animator.duration
-    if total == 0:
+    if len(animator) == 0:
         raise click.ClickException("the stream has no frames")
-    if end is not None and end <= start:
-        raise click.ClickException(f"--end ({end:g} s) must be after --start ({start:g} s)")
-    first = int(round(start * fps))
-    if first >= total:
-        raise click.ClickException(
-            f"--start {start:g} s is at or past the stream's end ({duration:.3f} s)"
-        )
-    end_time = duration if end is None else min(end, duration)
-    stop = min(total, max(first + 1, math.ceil(end_time * fps - 1e-9)))
-    return first, stop, (stop - first) / fps
+    try:
+        first, stop = clip_range(animator, start, end)
+    except ClipError as error:  # the start or the end: name the option
+        raise click.ClickException(f"--{error}") from None
+    return first, stop, (stop - first) / animator.fps
 
 
 HELP_EPILOG = """\b
@@ -157,13 +139,29 @@ Audio (MP4 only) starts with the video, read from --start on. A longer sound
 is cut at the video's end; a shorter one is followed by silence and the video
 keeps its full length.
 \b
+Many clips at once, on this machine or a Dask cluster: afmplay batch --help.
+\b
 Rendering is offscreen: no display or GPU is needed, only an offscreen OpenGL
 (EGL or OSMesa). On Debian/Ubuntu: apt-get install libegl1 libegl-mesa0
 libgl1-mesa-dri (or libosmesa6).
 """
 
 
+class PlayCommand(click.Command):
+    """afmplay itself, and ``afmplay batch ...`` for many clips (`player.batch_command`)."""
+
+    def main(self, args=None, prog_name=None, **extra):
+        args = sys.argv[1:] if args is None else list(args)
+        if args[:1] == ["batch"]:
+            from player.batch_command import command
+
+            name = f"{prog_name or 'afmplay'} batch"
+            return command.main(args[1:], prog_name=name, **extra)
+        return super().main(args, prog_name, **extra)
+
+
 @click.command(
+    cls=PlayCommand,
     context_settings={"help_option_names": ["-h", "--help"]},
     epilog=HELP_EPILOG,
 )
@@ -227,7 +225,7 @@ libgl1-mesa-dri (or libosmesa6).
 @click.option(
     "--background",
     type=COLOR,
-    default=DEFAULT_BACKGROUND,
+    default=VIDEO_BACKGROUND,
     show_default=True,
     help="Background colour: a name, #rrggbb or R,G,B.",
 )
@@ -474,58 +472,11 @@ def render_video(
     preset: str = DEFAULT_PRESET,
     quiet: bool = False,
 ) -> int:
-    """Render frames ``first`` .. ``stop`` - 1 into the outputs; returns the frame count.
-
-    The writers publish their files only after the last frame; any error (or Ctrl-C) aborts
-    them all, so nothing partial is left.
-    """
+    """`player.clip.render_clip` with a progress bar; its errors as one-line messages."""
     from player.backend import BackendError
-    from player.render import Renderer
-    from player.video import Mp4Writer, PngSequenceWriter, VideoError, open_writer
+    from player.clip import render_clip
+    from player.video import VideoError
 
-    fps, size = animator.fps, looks.size
-    try:
-        renderer = Renderer(animator.rig, looks)
-    except BackendError as error:
-        raise click.ClickException(str(error)) from None
-    writers = []
-    try:
-        with renderer:
-            if output is not None:
-                writers.append(
-                    open_writer(
-                        output,
-                        size,
-                        fps,
-                        duration=(stop - first) / fps,
-                        audio=audio,
-                        audio_start=first / fps,
-                        quality=quality,
-                        preset=preset,
-                    )
-                )
-                if isinstance(writers[-1], Mp4Writer) and writers[-1].output_size != size:
-                    w, h = writers[-1].output_size
-                    if not quiet:
-                        click.echo(f"note: MP4 needs even sizes; writing {w}x{h}", err=True)
-            if frames_dir is not None:
-                writers.append(PngSequenceWriter(frames_dir, size))
-            _play(animator, first, stop, renderer, writers, quiet)
-        for writer in writers:
-            writer.close()
-    except (VideoError, FileExistsError) as error:
-        raise click.ClickException(str(error)) from None
-    except OSError as error:
-        where = f"{error.filename}: " if error.filename else ""
-        raise click.ClickException(f"{where}{error.strerror or error}") from None
-    finally:
-        for writer in writers:
-            writer.abort()
-    return stop - first
-
-
-def _play(animator, first: int, stop: int, renderer, writers, quiet: bool) -> None:
-    total = stop - first
     started = time.perf_counter()
 
     def rate(done: int | None) -> str:
@@ -533,8 +484,12 @@ def _play(animator, first: int, stop: int, renderer, writers, quiet: bool) -> No
             return ""
         return f"{done / max(time.perf_counter() - started, 1e-9):.1f} fps"
 
+    def note(text: str) -> None:
+        if not quiet:
+            click.echo(f"note: {text}", err=True)
+
     with click.progressbar(
-        length=total,
+        length=stop - first,
         label="rendering",
         show_eta=True,
         show_pos=True,
@@ -542,11 +497,25 @@ def _play(animator, first: int, stop: int, renderer, writers, quiet: bool) -> No
         file=sys.stderr,
         hidden=quiet,
     ) as bar:
-        for done, pose in enumerate(animator.frames(first, stop), start=1):
-            image = renderer.render(pose)
-            for writer in writers:
-                writer.write(image)
-            bar.update(1, done)
+        try:
+            return render_clip(
+                animator,
+                first,
+                stop,
+                looks,
+                output=output,
+                audio=audio,
+                frames_dir=frames_dir,
+                quality=quality,
+                preset=preset,
+                on_frame=lambda done: bar.update(1, done),
+                on_note=note,
+            )
+        except (BackendError, VideoError, FileExistsError) as error:
+            raise click.ClickException(str(error)) from None
+        except OSError as error:
+            where = f"{error.filename}: " if error.filename else ""
+            raise click.ClickException(f"{where}{error.strerror or error}") from None
 
 
 if __name__ == "__main__":

@@ -74,6 +74,30 @@ def parse_color(value: str | tuple[float, float, float]) -> Color:
     )
 
 
+#: The background of afmplay's videos (a dark grey that keeps the face's edge visible).
+VIDEO_BACKGROUND = "#292a2d"
+MAX_SIDE = 8192  # beyond what most OpenGL drivers give an offscreen framebuffer
+MIN_SIDE = 16
+
+
+def parse_size(value: str | tuple[int, int]) -> tuple[int, int]:
+    """``WIDTHxHEIGHT`` in pixels (e.g. ``640x480``), each side `MIN_SIDE`..`MAX_SIDE`;
+    raises ValueError saying what is wrong."""
+    if isinstance(value, str):
+        parts = value.strip().lower().split("x")
+        if len(parts) != 2 or not all(p.strip().isdigit() for p in parts):
+            raise ValueError(f"{value!r} is not WIDTHxHEIGHT in pixels (e.g. 640x480)")
+        width, height = (int(p) for p in parts)
+    else:
+        try:
+            width, height = (int(x) for x in value)
+        except (TypeError, ValueError):
+            raise ValueError(f"{value!r} is not (width, height) in pixels") from None
+    if not (MIN_SIDE <= width <= MAX_SIDE and MIN_SIDE <= height <= MAX_SIDE):
+        raise ValueError(f"{width}x{height}: each side must be {MIN_SIDE}..{MAX_SIDE} pixels")
+    return width, height
+
+
 @dataclass(frozen=True)
 class RenderOptions:
     """How frames look.

@@ -15,13 +15,12 @@ import fapstream
 from player.cli import (
     CAMERA,
     COLOR,
-    DEFAULT_BACKGROUND,
     SIZE,
     existing_file,
     load_model,
     writable_folder,
 )
-from player.render import ANTI_ALIASING
+from player.render import ANTI_ALIASING, VIDEO_BACKGROUND
 
 MAX_INTENSITY = 63
 
@@ -159,7 +158,7 @@ Examples:
     "--size", type=SIZE, metavar="WxH", default="640x480", show_default=True, help="Size."
 )
 @click.option(
-    "--background", type=COLOR, default=DEFAULT_BACKGROUND, show_default=True, help="Colour."
+    "--background", type=COLOR, default=VIDEO_BACKGROUND, show_default=True, help="Colour."
 )
 @click.option(
     "--anti-aliasing",
