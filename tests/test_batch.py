@@ -171,36 +171,72 @@ def test_resume_runs_only_what_is_missing_or_cut(tmp_path):
     assert (tmp_path / "0.json").stat().st_mtime_ns == before
 
 
-def test_ctrl_c_stops_the_workers_and_leaves_no_partial_file(tmp_path):
-    script = write(
-        tmp_path / "run.py",
-        "import sys\n"
-        f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
-        "from pathlib import Path\n"
-        "from batchjobs import FileJob\n"
-        "from afm.batch import Interrupted, run_jobs\n"
-        "if __name__ == '__main__':\n"
-        "    out = Path(sys.argv[1])\n"
-        "    jobs = [FileJob(out / f'{i}.txt', sleep=0.2 if i == 0 else 30) for i in range(5)]\n"
-        "    try:\n"
-        "        run_jobs(jobs, workers=2)\n"
-        "    except Interrupted as stop:\n"
-        "        print(' '.join(r.status.replace(' ', '_') for r in stop.results))\n"
-        "        sys.exit(130)\n",
-    )
+INTERRUPTED_BATCH = """\
+import signal, sys
+signal.signal(signal.SIGINT, signal.default_int_handler)  # a shell's background job ignores it
+sys.path.insert(0, {tests!r})
+from pathlib import Path
+from batchjobs import FileJob
+from afm.batch import Interrupted, run_jobs
+
+def run(out, client=None):
+    jobs = [FileJob(out / f"{{i}}.txt", sleep=0.2 if i == 0 else 60) for i in range({count})]
+    try:
+        run_jobs(jobs, workers=None if client else 2, client=client)
+    except Interrupted as stop:
+        print("STATUS", *(r.status.replace(" ", "_") for r in stop.results))
+
+if __name__ == "__main__":
+    out = Path(sys.argv[1])
+    if {dask}:
+        from distributed import Client, LocalCluster
+        with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None) as cluster:
+            with Client(cluster) as client:
+                run(out, client)
+    else:
+        run(out)
+    sys.exit(130)
+"""
+
+
+def interrupted_batch(tmp_path: Path, count: int, dask: bool) -> tuple[list[str], list[str]]:
+    """Run ``count`` jobs (the first quick, the others a minute long) in two workers; once the
+    first is done and two have partial files, Ctrl-C. Returns the statuses and the files left."""
+    script = write(tmp_path / "run.py", INTERRUPTED_BATCH.format(
+        tests=str(Path(__file__).parent), count=count, dask=dask))  # fmt: skip
     out = tmp_path / "out"
     out.mkdir()
+    # Locally, Ctrl-C reaches the terminal's whole process group; a Dask client is signalled
+    # alone (its cluster is elsewhere).
     process = subprocess.Popen([sys.executable, str(script), str(out)], stdout=subprocess.PIPE,
-                               text=True, start_new_session=True)  # fmt: skip
-    deadline = time.monotonic() + 60
+                               text=True, start_new_session=not dask)  # fmt: skip
+    deadline = time.monotonic() + 90
     while not (out / "0.txt").exists() or len(list(out.glob(".*.partial"))) < 2:
         assert time.monotonic() < deadline and process.poll() is None
         time.sleep(0.05)
-    os.killpg(process.pid, signal.SIGINT)  # what Ctrl-C in a terminal does
-    output, _ = process.communicate(timeout=60)
-    assert process.returncode == 130
-    assert output.split() == ["done", "interrupted", "interrupted", "not_run", "not_run"]
-    assert sorted(p.name for p in out.iterdir()) == ["0.txt"]  # no partial file left
+    if dask:
+        process.send_signal(signal.SIGINT)
+    else:
+        os.killpg(process.pid, signal.SIGINT)
+    output, _ = process.communicate(timeout=90)
+    assert process.returncode == 130, output
+    statuses = [line.split()[1:] for line in output.splitlines() if line.startswith("STATUS")]
+    assert len(statuses) == 1, output
+    return statuses[0], sorted(p.name for p in out.iterdir())
+
+
+def test_ctrl_c_stops_the_workers_and_leaves_no_partial_file(tmp_path):
+    statuses, left = interrupted_batch(tmp_path, 5, dask=False)
+    assert statuses == ["done", "interrupted", "interrupted", "not_run", "not_run"]
+    assert left == ["0.txt"]  # no partial file
+
+
+def test_ctrl_c_on_the_dask_path_stops_running_jobs_cleanly(tmp_path):
+    pytest.importorskip("distributed", reason='the Dask extra: pip install "afmplay[dask]"')
+    statuses, left = interrupted_batch(tmp_path, 4, dask=True)
+    # the job not yet started sees the stop flag as it starts
+    assert statuses == ["done", "interrupted", "interrupted", "interrupted"]
+    assert left == ["0.txt"]
 
 
 # -- afmplay batch ---------------------------------------------------------------------------------

@@ -360,39 +360,64 @@ def _dask_attempt(job, stop_name: str) -> JobResult:
             return JobResult(job, INTERRUPTED, error="the batch was stopped")
 
 
+def _preferred_workers(client, affinities: list) -> dict[Any, list[str]]:
+    """Affinity -> [a worker's address], round robin from the largest group, when there are at
+    least as many groups as workers (else every worker may need every model anyway). The
+    restriction is loose: Dask still moves a job to an idle worker when the preferred one is
+    busy (work stealing), but a model's jobs mostly stay where its rig is compiled."""
+    groups: dict[Any, int] = {}
+    for key in affinities:
+        if key is not None:
+            groups[key] = groups.get(key, 0) + 1
+    try:
+        workers = sorted(client.scheduler_info()["workers"])
+    except Exception:  # an old or unusual scheduler: no preference, Dask decides
+        return {}
+    if not workers or len(groups) < len(workers):
+        return {}
+    order = sorted(groups, key=lambda k: -groups[k])
+    return {key: [workers[n % len(workers)]] for n, key in enumerate(order)}
+
+
+def _outcome(future, job) -> JobResult:
+    try:
+        return future.result()
+    except Exception as error:  # the cluster lost it (KilledWorker, a worker gone...)
+        return JobResult(job, FAILED, error=f"on the cluster: {describe_error(error)}")
+
+
 def _run_on_dask(client, jobs: Sequence, todo: list[int], record) -> None:
     from distributed import Event, as_completed
 
     stop_name = f"afm-batch-stop-{uuid.uuid4().hex}"
     flag = Event(stop_name, client=client)
-    futures = {
-        client.submit(_dask_attempt, jobs[i], stop_name, pure=False, key=f"job-{i}-{stop_name}"): i
-        for i in todo
-    }
+    preferred = _preferred_workers(client, [jobs[i].affinity for i in todo])
+    futures = {}
+    for i in todo:
+        where = preferred.get(jobs[i].affinity)
+        future = client.submit(
+            _dask_attempt, jobs[i], stop_name, pure=False, key=f"job-{i}-{stop_name}",
+            workers=where, allow_other_workers=where is not None,
+        )  # fmt: skip
+        futures[future] = i
     try:
         for future in as_completed(futures):
-            index = futures[future]
-            try:
-                result = future.result()
-            except Exception as error:  # the cluster lost it (KilledWorker, a worker gone...)
-                result = JobResult(
-                    jobs[index], FAILED, error=f"on the cluster: {describe_error(error)}"
-                )
-            record(index, result)
+            index = futures.pop(future)
+            record(index, _outcome(future, jobs[index]))
     except KeyboardInterrupt:
         # The client cannot tell a running job from a queued one: with the flag set, a running
         # job stops at its next look at it and cleans up, a queued one stops as it starts.
-        # Waiting for them all means nothing is half-written when this returns.
+        # Waiting for them all means nothing is half-written when this returns. (``futures``
+        # now holds the jobs not yet recorded, finished or not.)
         flag.set()
         from distributed import wait as dask_wait
 
-        left = [f for f in futures if not f.done()]
         with contextlib.suppress(Exception):
-            dask_wait(left, timeout=STOP_GRACE + 5)
-        for future in left:
-            if future.done() and future.status == "finished":
-                record(futures[future], future.result())
-        client.cancel([f for f in left if not f.done()])
+            dask_wait(list(futures), timeout=STOP_GRACE + 5)
+        for future, index in futures.items():
+            if future.done():
+                record(index, _outcome(future, jobs[index]))
+        client.cancel([f for f in futures if not f.done()])
         raise
     finally:
         with contextlib.suppress(Exception):
