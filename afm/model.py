@@ -73,9 +73,12 @@ class Part:
         colors: np.ndarray | None = None,
         material: Material | None = None,
     ) -> None:
-        if role not in ROLES:
-            raise ValueError(f"part {name!r}: role must be one of {', '.join(ROLES)}, got {role!r}")
         self.name = str(name)
+        # A material given (here or later) is kept; otherwise the part looks as its role does,
+        # and a change of role (the builder finds the eyes and teeth after a mesh is read)
+        # brings the new role's look.
+        self._material = material
+        self._material_given = material is not None
         self.role = role
         self.vertices = np.ascontiguousarray(vertices, dtype=np.float32)
         self.triangles = np.ascontiguousarray(triangles, dtype=np.int32)
@@ -95,7 +98,37 @@ class Part:
         self.colors = None if colors is None else np.ascontiguousarray(colors, dtype=np.uint8)
         if self.colors is not None and self.colors.shape != (n, 3):
             raise ValueError(f"part {name!r}: colors must be ({n}, 3), got {self.colors.shape}")
-        self.material = material if material is not None else Material.for_role(role)
+
+    @property
+    def role(self) -> str:
+        """What the part is: one of `ROLES` (skin, eye_l, eye_r, teeth_upper, ...)."""
+        return self._role
+
+    @role.setter
+    def role(self, role: str) -> None:
+        if role not in ROLES:
+            raise ValueError(
+                f"part {self.name!r}: role must be one of {', '.join(ROLES)}, got {role!r}"
+            )
+        self._role = role
+        if not self._material_given:
+            self._material = Material.for_role(role)
+
+    @property
+    def material(self) -> Material:
+        """How the part looks: the one given, else its role's default."""
+        return self._material
+
+    @material.setter
+    def material(self, material: Material) -> None:
+        self._material = material
+        self._material_given = True
+
+    @property
+    def given_material(self) -> Material | None:
+        """The material given to the part, or None when it looks as its role does (for code
+        that makes a new part out of this one and wants it to follow its own role)."""
+        return self._material if self._material_given else None
 
     def __len__(self) -> int:
         return len(self.vertices)
@@ -113,7 +146,7 @@ class Part:
             "role": self.role,
             "uvs": None if self.uvs is None else self.uvs.copy(),
             "colors": None if self.colors is None else self.colors.copy(),
-            "material": self.material,
+            "material": self.given_material,
         }
         fields.update(changes)
         return Part(**fields)

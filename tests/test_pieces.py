@@ -85,6 +85,23 @@ def test_pieces_of_one_group_get_their_roles_from_where_they_are(tmp_path):
         )
     assert any("eye_l:" in n and "round piece under the lids" in n for n in inputs.notes)
     assert any("teeth_lower:" in n and "below the bite" in n for n in inputs.notes)
+    for role, part in roles.items():  # each found piece looks as its role does, not as "other"
+        assert part.material == afm.Material.for_role(role), role
+
+
+def test_a_part_looks_as_its_role_unless_given_a_material():
+    triangle = (np.eye(3), [[0, 1, 2]])
+    plain = afm.Part("p", *triangle)
+    assert plain.material == afm.Material.for_role("other") and plain.given_material is None
+    plain.role = "teeth_upper"  # the builder finds a part's role after the mesh is read
+    assert plain.material == afm.Material.for_role("teeth_upper")
+    assert plain.copy(role="tongue").material == afm.Material.for_role("tongue")
+    red = afm.Material(color=(1.0, 0.0, 0.0))
+    artist = afm.Part("a", *triangle, material=red)
+    artist.role = "skin"
+    assert artist.material is red and artist.copy(role="tongue").material is red
+    with pytest.raises(ValueError, match="role must be one of"):
+        plain.role = "hair"
 
 
 def test_separate_teeth_become_one_row_that_rides_the_jaw(tmp_path):

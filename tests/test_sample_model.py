@@ -31,6 +31,12 @@ def test_the_sample_model_is_built_from_the_sample_head(sample):
     assert model.provenance["tafm_seconds"] == pytest.approx(report["tafm_seconds"], abs=1e-3)
 
 
+@pytest.mark.parametrize("path", [MODEL, ROOT / "samples" / "makehuman" / "face.afm"])
+def test_each_part_of_the_shipped_models_looks_as_its_role(path):
+    for part in afm.load(path).parts.values():
+        assert part.material == afm.Material.for_role(part.role), part.name
+
+
 def test_every_key_of_the_sample_is_what_the_report_vouches_for(sample):
     model, report = sample
     built = [k for k in report["keys"] if k["supported"]]

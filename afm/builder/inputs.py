@@ -229,7 +229,7 @@ def _split_skin(parts: dict[str, Part], fdps: dict[str, tuple[str, int]]):
     for k, (piece, keep) in enumerate(split):
         name = skin_name if k == 0 else f"{skin_name}.{k}"
         role = "skin" if k == 0 else "other"
-        out[name] = piece.copy(name=name, role=role, material=None)  # the role's own look
+        out[name] = piece.copy(name=name, role=role)
         remap.update({old: (name, new) for new, old in enumerate(keep.tolist())})
     out.update({name: other for name, other in parts.items() if name != skin_name})
     fdps = {n: (remap[i] if p == skin_name else (p, i)) for n, (p, i) in fdps.items()}

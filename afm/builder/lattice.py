@@ -678,7 +678,7 @@ def simplify_inputs(inputs, size: int | None = None):
         role=skin.role,
         uvs=None if skin.uvs is None else skin.uvs[kept],
         colors=None if skin.colors is None else skin.colors[kept],
-        material=skin.material,
+        material=skin.given_material,
     )
     parts = {
         name: (lattice_skin if name == skin.name else part) for name, part in inputs.parts.items()

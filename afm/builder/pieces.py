@@ -136,7 +136,7 @@ def connected_pieces(part: Part) -> list[tuple[Part, np.ndarray]]:
             local[triangles],
             uvs=None if part.uvs is None else part.uvs[keep],
             colors=None if part.colors is None else part.colors[keep],
-            material=part.material,
+            material=part.given_material,
         )
         out.append((piece, keep))
     return out
@@ -152,7 +152,7 @@ def _merge(name: str, role: str, pieces: list[Part]) -> Part:
         role=role,
         uvs=same([p.uvs for p in pieces]),
         colors=same([p.colors for p in pieces]),
-        material=pieces[0].material,
+        material=pieces[0].given_material,
     )
 
 
