@@ -229,6 +229,9 @@ def test_ctrl_c_stops_the_workers_and_leaves_no_partial_file(tmp_path):
     statuses, left = interrupted_batch(tmp_path, 5, dask=False)
     assert statuses == ["done", "interrupted", "interrupted", "not_run", "not_run"]
     assert left == ["0.txt"]  # no partial file
+    # --resume afterwards runs only what is missing
+    again = run_jobs([FileJob(tmp_path / "out" / f"{i}.txt") for i in range(5)], resume=True)
+    assert [r.status for r in again] == ["skipped", "done", "done", "done", "done"]
 
 
 def test_ctrl_c_on_the_dask_path_stops_running_jobs_cleanly(tmp_path):
