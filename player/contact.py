@@ -130,6 +130,11 @@ class ContactTables:
     across_triangle: np.ndarray  # (A, 3) region vertices of the triangle behind it
     across_weights: np.ndarray  # (A, 3) where the vertex's inward ray met it
     across_least: np.ndarray  # (A,) the thinnest the tissue between them may get
+    # Each proxy's triangle corners, once each (a vertex is a corner of about six triangles):
+    # how far each moved is worked out once a round, not once a triangle.
+    corner_start: np.ndarray  # (K + 1,) into corner_vertex
+    corner_vertex: np.ndarray  # (C,) region vertex
+    group_local: np.ndarray  # (G, 3) the group's corners, as indices into corner_vertex
 
     def arrays(self) -> tuple:
         """The fields in order, as the compiled `correct` takes them."""
@@ -189,6 +194,8 @@ def contact_tables(
     by_owner = np.argsort(owner, kind="stable")
     part_number = {name: i for i, name in enumerate(part_slices)}
     grids = [p.grid.reshape(-1) for p in proxies]
+    corners = [np.unique(p.group_corners, return_inverse=True) for p in proxies]
+    corner_base = np.cumsum([0] + [len(unique) for unique, _ in corners])
     test_start = np.cumsum([0] + [len(p.clearance) for p in proxies])
     base = np.cumsum([0] + [len(p.points) for p in proxies])
     return ContactTables(
@@ -239,6 +246,12 @@ def contact_tables(
         across_triangle=number[across.triangle].reshape(-1, 3),
         across_weights=across.weights,
         across_least=across.least,
+        corner_start=corner_base.astype(np.int64),
+        corner_vertex=_concat([number[unique] for unique, _ in corners], np.int64),
+        group_local=_concat(
+            [inverse.ravel() + b for (_, inverse), b in zip(corners, corner_base, strict=False)],
+            np.int64,
+        ).reshape(-1, 3),
     )
 
 
@@ -538,8 +551,8 @@ def correct(flat, n, maps, t) -> bool:
      group_corners, group_allowance, region_rest, clearance, allowance, test_vertices,
      test_weights, test_rest, grid_origin, grid_cell, grid_shape, grid_start, grid_nearest,
      coarse_cell, coarse_shape, coarse_start, coarse_safe, proxy_points, proxy_normals,
-     across_vertex, across_triangle, across_weights,
-     across_least) = t  # fmt: skip
+     across_vertex, across_triangle, across_weights, across_least,
+     corner_start, corner_vertex, group_local) = t  # fmt: skip
     r = first.shape[0]
     if r == 0:
         return False
@@ -553,15 +566,17 @@ def correct(flat, n, maps, t) -> bool:
     # Only what the last round's spreading moved can have come into a part since it was tested.
     dirty = np.ones(r, np.bool_)
     near = np.empty(test_vertices.shape[0], np.int64)  # scratch of `_part_pushes`
+    corner_moved = np.empty(corner_vertex.shape[0])  # kept between rounds for corners not dirty
     for round_ in range(ROUNDS + 1):
         push[:] = 0.0
         hit[:] = False
-        found = _part_pushes(p, push, hit, dirty, near, maps, proxy_part, proxy_start, proxy_vertex_stop,
-                             proxy_groups, group_start, group_stop, group_corners,
-                             group_allowance, region_rest, clearance, allowance, test_vertices,
-                             test_weights, test_rest, grid_origin, grid_cell, grid_shape,
-                             grid_start, grid_nearest, coarse_cell, coarse_shape, coarse_start,
-                             coarse_safe, proxy_points, proxy_normals)  # fmt: skip
+        found = _part_pushes(p, push, hit, dirty, near, corner_moved, maps, proxy_part,
+                             proxy_start, proxy_vertex_stop, proxy_groups, group_start,
+                             group_stop, group_corners, group_allowance, region_rest, clearance,
+                             allowance, test_vertices, test_weights, test_rest, grid_origin,
+                             grid_cell, grid_shape, grid_start, grid_nearest, coarse_cell,
+                             coarse_shape, coarse_start, coarse_safe, proxy_points,
+                             proxy_normals, corner_start, corner_vertex, group_local)  # fmt: skip
         found |= _lip_pushes(p, push, hit, lip_upper, lip_lower, lip_upper_rest,
                              lip_lower_rest, lip_reach, up)  # fmt: skip
         found |= _across_pushes(p, push, hit, across_vertex, across_triangle, across_weights,
@@ -613,11 +628,12 @@ def _gap(x, y, z, k, origin, cell, shape, grid_start, nearest, points, normals) 
 
 
 @_compiled
-def _part_pushes(p, push, hit, dirty, near, maps, part, start, vertex_stop, groups, group_start, group_stop,
-                 group_corners, group_allowance, region_rest, clearance, allowance,
-                 test_vertices, test_weights, test_rest, origin, cell, shape, grid_start,
-                 nearest, coarse_cell, coarse_shape, coarse_start, coarse_safe, points,
-                 normals) -> bool:  # fmt: skip
+def _part_pushes(p, push, hit, dirty, near, corner_moved, maps, part, start, vertex_stop, groups,
+                 group_start, group_stop, group_corners, group_allowance, region_rest,
+                 clearance, allowance, test_vertices, test_weights, test_rest, origin, cell,
+                 shape, grid_start, nearest, coarse_cell, coarse_shape, coarse_start,
+                 coarse_safe, points, normals, corner_start, corner_vertex,
+                 group_local) -> bool:  # fmt: skip
     """Push skin out of each rigid part. Most test points are far from their part in most
     frames, and are passed over in two cheap steps: one that moved, relative to the part, less
     than its allowance (a triangle's inner points, when none of its corners did: a point inside
@@ -633,14 +649,20 @@ def _part_pushes(p, push, hit, dirty, near, maps, part, start, vertex_stop, grou
             if dirty[i] and _moved(p, m, i, test_rest[c]) >= allowance[c]:
                 near[count] = c
                 count += 1
+        # a corner not dirty has not moved since its distance was worked out (the first round
+        # finds every vertex dirty)
+        for c in range(corner_start[k], corner_start[k + 1]):
+            i = corner_vertex[c]
+            if dirty[i]:
+                corner_moved[c] = _moved(p, m, i, region_rest[i])
         for g in range(groups[k], groups[k + 1]):
             a, b, e = group_corners[g, 0], group_corners[g, 1], group_corners[g, 2]
             if not (dirty[a] or dirty[b] or dirty[e]):
                 continue
             most = max(
-                _moved(p, m, a, region_rest[a]),
-                _moved(p, m, b, region_rest[b]),
-                _moved(p, m, e, region_rest[e]),
+                corner_moved[group_local[g, 0]],
+                corner_moved[group_local[g, 1]],
+                corner_moved[group_local[g, 2]],
             )
             if most >= group_allowance[g]:
                 for c in range(group_start[g], group_stop[g]):
