@@ -308,6 +308,8 @@ def test_a_bad_job_fails_alone_and_is_reported(tmp_path):
     assert statuses == ["done", "failed", "done"]
     again = CliRunner().invoke(afmplay_main, [*args, "--resume"])
     assert again.exit_code == 1 and "2 skipped, 1 failed" in again.output
+    quiet = CliRunner().invoke(afmplay_main, [*args, "--resume", "-q"])
+    assert quiet.exit_code == 1 and "failed: line 3" in quiet.output and "jobs:" not in quiet.output
 
 
 def test_text_jobs_speak(tmp_path):

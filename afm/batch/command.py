@@ -59,7 +59,12 @@ def batch_options(command: Callable) -> Callable:
             type=click.Path(dir_okay=False, path_type=Path),
             help="Write every job's outcome (status, seconds, error) as JSON.",
         ),
-        click.option("-q", "--quiet", is_flag=True, help="No progress bar and no summary."),
+        click.option(
+            "-q",
+            "--quiet",
+            is_flag=True,
+            help="No progress bar and no summary (failures are said).",
+        ),
     )
     for option in reversed(options):
         command = option(command)
@@ -134,21 +139,24 @@ def run_batch(
     elapsed = time.perf_counter() - started
     if report is not None:
         _write_report(report, results, elapsed, where, interrupted)
-    if not quiet or interrupted:
-        _summarize(results, elapsed, where, interrupted)
+    _summarize(results, elapsed, where, interrupted, tally=not quiet or interrupted)
     if interrupted:
         sys.exit(130)
     if any(r.status == FAILED for r in results):
         sys.exit(1)
 
 
-def _summarize(results: list[JobResult], elapsed: float, where: str, interrupted: bool) -> None:
+def _summarize(
+    results: list[JobResult], elapsed: float, where: str, interrupted: bool, tally: bool
+) -> None:
+    """Every failed job (errors are said even with --quiet), then the counts if ``tally``."""
     for result in results:
         if result.status == FAILED:
             names = ", ".join(str(p) for p in result.job.outputs)
             click.echo(f"failed: line {result.job.line} ({names}): {result.error}", err=True)
-    tally = _tally(results)
-    said = ", ".join(f"{n} {s}" for s, n in tally.items() if n)
+    if not tally:
+        return
+    said = ", ".join(f"{n} {s}" for s, n in _tally(results).items() if n)
     stop = "interrupted after" if interrupted else "in"
     click.echo(f"{len(results)} jobs: {said}; {stop} {elapsed:.1f} s ({where})", err=True)
 
