@@ -168,9 +168,3 @@ def use_backend() -> Backend:
     backend = find_backend()
     os.environ["VTK_DEFAULT_OPENGL_WINDOW"] = backend.window_class
     return backend
-
-
-def clear_cache() -> None:
-    """Forget the probed answers (for tests that change the environment)."""
-    with _lock:
-        _cache.clear()

@@ -28,7 +28,6 @@ from afm.builder.geometry import first_hits, surface_centroid, vertex_areas
 from afm.builder.params import LayerParams
 from afm.topology import edges, vertex_normals
 
-LAYERS = ("epidermis", "dermis", "hypodermis", "skull")
 EPIDERMIS, DERMIS, HYPODERMIS, SKULL = range(4)
 
 # Spring kinds, for pictures and tests.
@@ -57,9 +56,6 @@ class NodeLayers:
 
     def node(self, layer: int, column: np.ndarray | int) -> np.ndarray | int:
         return layer * self.n_columns + column
-
-    def layer_of(self, nodes: np.ndarray) -> np.ndarray:
-        return np.asarray(nodes) // self.n_columns
 
     def column_of(self, nodes: np.ndarray) -> np.ndarray:
         return np.asarray(nodes) % self.n_columns

@@ -188,9 +188,6 @@ def build_base(geom: HeadGeometry, h_base: float = H_BASE, strict: bool = False)
             return lambda x: np.minimum(h_base * geom.size(x, patch), 11.0)
         return lambda x: h_base * geom.size(x, patch)
 
-    def sp_margin(x):
-        return np.minimum(h_base * geom.size(x, HEAD), 0.8 * geom.socket_cap(x))
-
     # ---------------------------------------------------------------- constrained curves
     lens_i = B.chain_on_curve(geom.lens, LENS, HEAD, sp(HEAD), lm.lens_params(geom))
     margin_i = B.chain_on_curve(

@@ -84,12 +84,6 @@ def smoothstep(e0: float, e1: float, x: Array) -> Array:
     return t * t * (3.0 - 2.0 * t)
 
 
-def rot_x(angle: float) -> Array:
-    """Rotation matrix about +x by ``angle`` radians (used as world -> local with a negated angle)."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
-
-
 def mirror_abs_x(p: Array) -> Array:
     """Points with x replaced by |x|: a left-side feature evaluated there appears on both sides."""
     q = p.copy()
