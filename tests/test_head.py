@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from conftest import SHARED
 
-from afm.head import Head, HeadPart, generate_head
+import afm
+from afm.head import Head, generate_head
 from afm.head import checks as ck
 from afm.head import fdps as fdp_table
 from afm.raycast import ray_triangle
@@ -46,8 +47,8 @@ def _skin(head):
 def test_interface(head: Head):
     assert sorted(head.parts) == sorted(PARTS)
     for name, part in head.parts.items():
-        assert isinstance(part, HeadPart)
-        assert part.role == name
+        assert isinstance(part, afm.Part)
+        assert part.name == part.role == name
         assert part.vertices.dtype == np.float32 and part.vertices.shape[1] == 3
         assert part.triangles.dtype == np.int32 and part.triangles.shape[1] == 3
         assert part.colors is not None and part.colors.dtype == np.uint8
@@ -299,7 +300,7 @@ def test_fdp_geometry(head: Head):
 
 
 def test_fapu_human_ranges(head: Head):
-    f = head.fapu0()
+    f = afm.measure_fapu(head.fdp_positions()).as_dict()
     assert 10.0 <= f["IRISD0"] <= 12.0
     assert 58.0 <= f["ES0"] <= 68.0
     assert 30.0 <= f["ENS0"] <= 40.0

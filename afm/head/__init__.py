@@ -10,8 +10,8 @@ Only numpy/scipy are imported here; :func:`render_head_views` imports pyvista wh
 """
 
 from .generate import generate_head
-from .model import Head, HeadPart
+from .model import Head
 from .proportions import HeadProportions
 from .render import render_head_views
 
-__all__ = ["Head", "HeadPart", "HeadProportions", "generate_head", "render_head_views"]
+__all__ = ["Head", "HeadProportions", "generate_head", "render_head_views"]

@@ -45,12 +45,8 @@ def check_output(path: Path) -> None:
 
 
 def model_parts(head: Head) -> list[afm.Part]:
-    """The head's meshes as `afm.Part` records, named and typed by their role."""
-    parts = [(name, head.parts[name]) for name in PART_ORDER]
-    return [
-        afm.Part(name, part.vertices, part.triangles, role=name, colors=part.colors)
-        for name, part in parts
-    ]
+    """The head's parts (`afm.Part`, named and typed by their role) in the order they are written."""
+    return [head.parts[name] for name in PART_ORDER]
 
 
 def write_head(head: Head, obj_path: Path, header: str = "") -> Path:
@@ -62,7 +58,7 @@ def write_head(head: Head, obj_path: Path, header: str = "") -> Path:
     """
     fdp_path = fdp_path_for(obj_path)
     obj_tmp, fdp_tmp = temporary_path(obj_path), temporary_path(fdp_path)
-    positions = {name: head.fdp_position(name) for name in head.fdps}
+    positions = head.fdp_positions()
     try:
         afm.write_mesh(model_parts(head), obj_tmp, header=header)
         afm.write_fdp(head.fdps, fdp_tmp, positions=positions, header=header)
@@ -78,7 +74,7 @@ def write_head(head: Head, obj_path: Path, header: str = "") -> Path:
 def summary(head: Head, obj_path: Path, fdp_path: Path) -> str:
     """One line: where the files went, vertices per part, feature points and FAPU0 (mm)."""
     counts = ", ".join(f"{name} {len(head.parts[name].vertices)}" for name in PART_ORDER)
-    fapu = afm.measure_fapu({name: head.fdp_position(name) for name in head.fdps})
+    fapu = afm.measure_fapu(head.fdp_positions())
     units = ", ".join(f"{name} {value:.2f}" for name, value in fapu.as_dict().items())
     return (
         f"wrote {obj_path} (vertices: {counts}) and {fdp_path} ({len(head.fdps)} feature points); "

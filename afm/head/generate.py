@@ -7,12 +7,14 @@ from functools import lru_cache
 
 import numpy as np
 
+from afm.model import Part
+
 from . import fdps as fdp_table
 from .basemesh import H_BASE, HalfMesh, build_base
 from .colors import skin_colours
 from .eyes import eyeball
 from .geometry import HeadGeometry
-from .model import Head, HeadPart
+from .model import Head
 from .mouth_parts import arch_specs, teeth_arch, tongue
 from .proportions import HeadProportions
 from .skin import mirror_half, refine_half
@@ -47,11 +49,15 @@ def generate_head(vertices: int = 2000, proportions: HeadProportions | None = No
     geom = _geometry(prop)
     half = refine_half(geom, int(vertices), copy.deepcopy(_base(prop)))
     sk = mirror_half(half)
-    parts: dict[str, HeadPart] = {}
+    parts: dict[str, Part] = {}
     fdps: dict[str, tuple[str, int]] = {}
 
-    parts["skin"] = HeadPart(
-        sk.vertices, sk.triangles, "skin", skin_colours(geom, sk.vertices, sk.vpatch)
+    parts["skin"] = Part(
+        "skin",
+        sk.vertices,
+        sk.triangles,
+        role="skin",
+        colors=skin_colours(geom, sk.vertices, sk.vpatch),
     )
     for name, i in sk.fdp_left.items():
         fdps[name] = ("skin", int(i))
@@ -70,7 +76,7 @@ def generate_head(vertices: int = 2000, proportions: HeadProportions | None = No
                 2.0 * c[0] - V[:, 0]
             )  # mirror about the eye's own centre keeps the pupil on +z
             F = F[:, [0, 2, 1]]
-        parts[role] = HeadPart(V, F, role, C)
+        parts[role] = Part(role, V, F, role=role, colors=C)
         fdps[fdp] = (role, int(pupil))
 
     # Teeth and tongue.
@@ -78,7 +84,7 @@ def generate_head(vertices: int = 2000, proportions: HeadProportions | None = No
     h_teeth = float(np.sqrt(3300.0 / (0.866 * n_part)))
     for role, spec in (("teeth_upper", up_spec), ("teeth_lower", lo_spec)):
         V, F, C, roles = teeth_arch(spec, h_teeth)
-        parts[role] = HeadPart(V, F, role, C)
+        parts[role] = Part(role, V, F, role=role, colors=C)
         if role == "teeth_upper":
             fdps["9.10"] = (role, roles["labial_bottom"])
             fdps["9.8"] = (role, roles["lingual_bottom"])
@@ -87,7 +93,7 @@ def generate_head(vertices: int = 2000, proportions: HeadProportions | None = No
             fdps["9.11"] = (role, roles["labial_top"])
     h_tongue = float(np.sqrt(4500.0 / (0.866 * n_part)))
     V, F, C, roles = tongue(geom.cavity, lo_spec, h_tongue)
-    parts["tongue"] = HeadPart(V, F, "tongue", C)
+    parts["tongue"] = Part("tongue", V, F, role="tongue", colors=C)
     for k, i in roles.items():
         fdps[k] = ("tongue", int(i))
 
