@@ -3,7 +3,9 @@
 `Rig(model)` turns a model into arrays once, so that a frame is one matrix-vector product
 and a batch of frames one matrix-matrix product; the little work around the product (weights,
 regions, jaw, contact, rigid parts, head rotation) is compiled (`player.kernels`). A frame is
-composed as the DESIGN says:
+a weighted sum of the model's simulated targets; the jaw, the contact correction, the rigid
+parts and the head rotation then act on that sum, in this order (docs/player.md, "How a frame is
+composed", says why):
 
     positions = neutral + sum_k w_k D_k                 (low-level keys)
                 + fade(region) * sum_t w_t D_t          (visemes and expressions, `regions`)
@@ -15,11 +17,13 @@ composed as the DESIGN says:
 Weights of low-level keys: each FAP's keys and 0 form a sorted list of nodes; the displacement is
 the piecewise-linear curve through (0, 0) and (reference_i, D_i), held at the outermost key past
 it: the player never goes beyond what was simulated. A direction with no key of its own does not
-move (a model that cannot perform a FAP that way is not made to). With one key this is the
-paper's rule, weight = value / reference, up to the reference. Viseme weights: blend/63 for
-select1 and 1 - blend/63 for select2; expression weights: intensity/63 for each of the two
-selects (select 0 is the neutral face and adds nothing). Where a frame carries low-level FAPs
-too, they have priority in the region of the face they move (`player.regions`).
+move (a model that cannot perform a FAP that way is not made to). The values the curves read are
+the frame's own after `player.decouple` (each FAP moves its own feature point; a FAP alone keeps
+its value). With one key this is the paper's rule, weight = value / reference, up to the
+reference. Viseme weights: blend/63 for select1 and 1 - blend/63 for select2; expression weights:
+intensity/63 for each of the two selects (select 0 is the neutral face and adds nothing). Where a
+frame carries low-level FAPs too, they have priority in the region of the face they move
+(`player.regions`).
 """
 
 from __future__ import annotations

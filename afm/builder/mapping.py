@@ -143,7 +143,7 @@ FAP_ACTIONS: dict[int, FapAction] = {**_lip_actions(), **_face_actions()}
 
 #: How far up its range each FAP is simulated, in FAP units, for (negative, positive) values:
 #: about the largest values that real streams drive it to (Xface, VREng and Greta files, the
-#: sample streams; `../shared/mpeg4/NOTES.md` section 6), within what a face can do. The build
+#: sample streams: lips and brows to about 1000, eyelids 1080), within what a face can do. The build
 #: adds keys above the reference value, doubling it, up to this (`key_ladder`), and stops where
 #: the anatomy saturates; the player holds the last key's shape beyond it.
 FAP_RANGES: dict[int, tuple[float, float]] = {

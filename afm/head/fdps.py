@@ -1,7 +1,8 @@
 """The 84 MPEG-4 feature points: which part carries each, and on which side of the face it lies.
 
-Sides follow the point descriptions (the face's own left = +x). Where the standard's wording is uncertain
-(``/work/shared/mpeg4/NOTES.md`` section 3) the choice made here is stated:
+Sides follow the point descriptions (the face's own left = +x). Where the descriptions are uncertain (they
+come from public implementations and Ahlberg's CANDIDE-3 report, not the ISO text, and leave these points
+open) the choice made here is stated:
 
 * 9.8-9.11 (teeth): 9.9 upper incisors' front face at the gum line, 9.10 upper incisal edge (front),
   9.8 upper incisal edge on the inner (lingual) side, 9.11 lower incisal edge (front); all on the midline;

@@ -2,7 +2,7 @@
 
 Every function takes points ``p`` of shape (n, 3) (float64, millimetres) and returns (n,) values that are
 negative inside. Most are exact distances; the ellipsoid and the bent tube are the usual good approximations,
-which is all the ray casting in :mod:`afm.head.rays` needs (it bisects on the sign).
+which is all the ray casting in :mod:`afm.head.cast` needs (it bisects on the sign).
 """
 
 from __future__ import annotations
