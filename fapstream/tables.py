@@ -21,6 +21,8 @@ from fapstream._tabledata import FAP_ROWS, FDP_ROWS
 
 #: Number of FAPs in the standard (2 high-level + 66 low-level).
 NUM_FAPS = 68
+#: FAPs 1 and 2 are the high-level viseme and expression; the low-level ones are 3..NUM_FAPS.
+FIRST_LOW_LEVEL_FAP = 3
 
 #: One angle unit (AU) in radians.
 ANGLE_UNIT = 1e-5

@@ -11,6 +11,13 @@ from contextlib import contextmanager
 import click
 
 from fapstream._atomic import atomic_output
+from fapstream.tables import FIRST_LOW_LEVEL_FAP, MAX_EXPRESSION, MAX_VISEME, NUM_FAPS
+
+# Progress steps of the high-level targets: one a viseme (1..14) and one an expression (1..6);
+# select 0 of each is the neutral face, which needs no target.
+HIGH_LEVEL_STEPS = MAX_VISEME + MAX_EXPRESSION
+# Seconds: a log's time left reads in seconds below this, in minutes above (a build takes minutes).
+ETA_IN_SECONDS_BELOW = 90
 
 
 @click.command("build")
@@ -36,7 +43,7 @@ from fapstream._atomic import atomic_output
     "--fap",
     "faps",
     multiple=True,
-    type=click.IntRange(3, 68),
+    type=click.IntRange(FIRST_LOW_LEVEL_FAP, NUM_FAPS),
     help="Build only these low-level FAPs (repeatable); all by default.",
 )
 @click.option(
@@ -84,7 +91,7 @@ def command(
         inputs = load_inputs(mesh, fdp_file, tuple(parts))
     for note in inputs.notes:
         click.echo(f"note: {note}", err=True)
-    high_level = 0 if low_level_only else 14 + 6  # visemes and expressions
+    high_level = 0 if low_level_only else HIGH_LEVEL_STEPS
     # one step a FAP (all its keys, both ways), one a viseme or expression
     total = sum(1 for n in FAP_ACTIONS if not faps or n in faps) + high_level
     jobs = jobs or default_jobs()
@@ -138,7 +145,10 @@ def _progress(total: int, quiet: bool) -> Iterator[Callable[[str], None]]:
             left = elapsed / (done - 1) * (total - done + 1) if done > 1 else None
             eta = ""
             if left is not None:
-                eta = f", {left:.0f} s left" if left < 90 else f", {left / 60:.0f} min left"
+                if left < ETA_IN_SECONDS_BELOW:
+                    eta = f", {left:.0f} s left"
+                else:
+                    eta = f", {left / 60:.0f} min left"
             click.echo(f"[{done}/{total} {elapsed:7.1f} s{eta}] {label}", err=True)
 
         yield line

@@ -6,6 +6,10 @@ import numpy as np
 
 from afm.raycast import ray_triangle
 
+# Rays tested against every triangle at once: bounds the memory of the (rays, triangles)
+# temporaries, whatever the number of rays.
+RAY_CHUNK = 512
+
 
 def vertex_areas(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """(V,) area each vertex stands for: a third of the area of every triangle around it."""
@@ -33,12 +37,12 @@ def ray_triangle_distances(
     """
     a, b, c = (vertices[triangles[:, k]] for k in range(3))
     out = np.full(len(origins), np.inf)
-    for start in range(0, len(origins), 512):
-        o = origins[start : start + 512, None, :]
-        d = directions[start : start + 512, None, :]
+    for start in range(0, len(origins), RAY_CHUNK):
+        o = origins[start : start + RAY_CHUNK, None, :]
+        d = directions[start : start + RAY_CHUNK, None, :]
         ok, u, v, t = ray_triangle(o, d, a[None], b[None], c[None])
         hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
-        out[start : start + 512] = np.where(hit, t, np.inf).min(axis=1)
+        out[start : start + RAY_CHUNK] = np.where(hit, t, np.inf).min(axis=1)
     return out
 
 

@@ -186,6 +186,9 @@ class LinearMuscle:
 
 #: Within this fraction of its semi-minor axis from the epicentre a sphincter's pull fades to zero.
 SPHINCTER_CORE = 0.5
+#: A muscle's zone keeps the nodes it pulls with a weight (at most 1) above this: lighter ones
+#: would cost work in every solve for no visible pull.
+LEAST_WEIGHT = 1e-3
 
 
 @dataclass
@@ -339,7 +342,7 @@ def linear_zone(
         np.cos(0.5 * np.pi * (distance - rs) / (rf - rs)),
     )
     weights = angular * radial
-    keep = inside & (weights > 1e-3)
+    keep = inside & (weights > LEAST_WEIGHT)
     return candidates[keep], weights[keep]
 
 
@@ -361,5 +364,5 @@ def sphincter_zone(
     rho = np.sqrt((offset[:, 0] / semi_major) ** 2 + (offset[:, 1] / semi_minor) ** 2)
     inside = (rho <= 1.0) & (offset[:, 2] > -depth * semi_major)
     weights = np.sin(np.pi * np.clip(rho, 0.0, 1.0))
-    keep = inside & (weights > 1e-3)
+    keep = inside & (weights > LEAST_WEIGHT)
     return candidates[keep], weights[keep]

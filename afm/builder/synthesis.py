@@ -867,7 +867,7 @@ def _rigid_parts(synth: Synthesizer, inputs: BuildInputs, report: BuildReport):
                 RigidChannel(
                     25 + side, part.name, "rotate", (1, 0, 0), fapstream.ANGLE_UNIT, tuple(centre)
                 ),
-                RigidChannel(27 + side, part.name, "translate", (0, 0, 1), fapu.ES0 / 1024.0),
+                RigidChannel(27 + side, part.name, "translate", (0, 0, 1), fapu.unit(27 + side)),
             ]
     for channel in channels:
         report.rigid.append(asdict(channel))

@@ -19,17 +19,21 @@ from typing import Any
 
 from afm.errors import AFMError
 
+# The most workers a build starts unasked: each holds its own copy of the model and its
+# factorisations.
+MAX_DEFAULT_JOBS = 4
+
 #: What a forked worker runs: (the work function, its shared first argument), set before forking.
 _WORK: tuple[Callable, Any] | None = None
 
 
 def default_jobs() -> int:
-    """The CPUs this process may use, up to 4 (each worker holds its own factorisations)."""
+    """The CPUs this process may use, up to `MAX_DEFAULT_JOBS`."""
     try:
         cpus = len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         cpus = os.cpu_count() or 1
-    return max(1, min(cpus, 4))
+    return max(1, min(cpus, MAX_DEFAULT_JOBS))
 
 
 def in_order(
