@@ -22,6 +22,12 @@ import fapstream
 from afm.model import AnimatableFaceModel
 from fapstream.stream import FapStream
 from player.blend import Rig
+from player.kernels import EXPRESSION_WIDTH, NUM_FAPS, VISEME_WIDTH
+
+# Rounding errors forgiven: a duration this short of a frame boundary (in frames) adds no frame,
+# and a time this short of a stream frame's (in seconds) is that frame.
+_FRAME_SLACK = 1e-9
+_TIME_SLACK = 1e-9
 
 
 @dataclass(frozen=True)
@@ -73,7 +79,7 @@ class Animator:
         """Number of output frames: those that start before the stream ends."""
         if len(self.stream) == 0:
             return 0
-        return int(np.ceil(self.duration * self.fps - 1e-9))
+        return int(np.ceil(self.duration * self.fps - _FRAME_SLACK))
 
     def times(self, start: int = 0, stop: int | None = None) -> np.ndarray:
         stop = len(self) if stop is None else min(stop, len(self))
@@ -86,9 +92,13 @@ class Animator:
         times = np.atleast_1d(np.asarray(times, dtype=np.float64))
         if len(self._times) == 0:
             n = len(times)
-            return np.zeros((n, 68)), np.zeros((n, 4), np.int64), np.zeros((n, 6), np.int64)
+            return (
+                np.zeros((n, NUM_FAPS)),
+                np.zeros((n, VISEME_WIDTH), np.int64),
+                np.zeros((n, EXPRESSION_WIDTH), np.int64),
+            )
         last = len(self._times) - 1
-        i = np.clip(np.searchsorted(self._times, times + 1e-9, side="right") - 1, 0, last)
+        i = np.clip(np.searchsorted(self._times, times + _TIME_SLACK, side="right") - 1, 0, last)
         j = np.minimum(i + 1, last)
         span = self._times[j] - self._times[i]
         alpha = np.where(

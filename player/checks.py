@@ -35,8 +35,10 @@ import fapstream
 from afm.intersect import crossing_pairs, self_crossings
 from afm.model import AnimatableFaceModel
 from afm.mouth import LOWER, UPPER, lip_sides
+from fapstream.tables import MAX_BLEND, MAX_INTENSITY
 from player.animator import Animator
 from player.blend import Rig
+from player.kernels import EXPRESSION_WIDTH, NUM_FAPS, VISEME_WIDTH
 
 #: Upper-lip feature points and the lower ones they may not pass (inner lip, then outer).
 LIP_PAIRS = (("2.2", "2.3"), ("2.6", "2.8"), ("2.7", "2.9"), ("8.1", "8.2"))
@@ -362,19 +364,24 @@ def target_poses(model: AnimatableFaceModel) -> Iterator[TargetPose]:
     expression at full intensity, each alone."""
     for number, keys in sorted(model.fap_targets.items()):
         for key in keys:
-            values = np.zeros(68)
+            values = np.zeros(NUM_FAPS)
             values[number - 1] = key.reference
             name = f"{fapstream.FAPS[number].name}@{key.reference:g}"
-            yield TargetPose(name, values, np.zeros(4, np.int64), np.zeros(6, np.int64))
+            yield TargetPose(
+                name, values, np.zeros(VISEME_WIDTH, np.int64), np.zeros(EXPRESSION_WIDTH, np.int64)
+            )
     for number in sorted(model.visemes):
-        viseme = np.array([number, 0, 63, 0], np.int64)
+        viseme = np.array([number, 0, MAX_BLEND, 0], np.int64)
         yield TargetPose(
-            f"viseme {fapstream.VISEMES[number].name}", np.zeros(68), viseme, np.zeros(6, np.int64)
+            f"viseme {fapstream.VISEMES[number].name}",
+            np.zeros(NUM_FAPS),
+            viseme,
+            np.zeros(EXPRESSION_WIDTH, np.int64),
         )
     for number in sorted(model.expressions):
-        expression = np.array([number, 63, 0, 0, 0, 0], np.int64)
+        expression = np.array([number, MAX_INTENSITY, 0, 0, 0, 0], np.int64)
         name = f"expression {fapstream.EXPRESSIONS[number].name}"
-        yield TargetPose(name, np.zeros(68), np.zeros(4, np.int64), expression)
+        yield TargetPose(name, np.zeros(NUM_FAPS), np.zeros(VISEME_WIDTH, np.int64), expression)
 
 
 def check_targets(

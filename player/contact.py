@@ -64,6 +64,10 @@ COARSE_CELLS = 32
 SPREAD = 0.03
 SPREAD_EDGES = 1.0
 ROUNDS = 4
+#: Halvings of the way back to rest in search of the nearest point out of a part: 1/4096 of it.
+BISECTIONS = 12
+#: Lip vertices cast their inward rays this many at a time (bounds the (rays, triangles) arrays).
+RAY_CHUNK = 256
 RIGID_ROLES = ("teeth_upper", "teeth_lower", "tongue", "eye_l", "eye_r")
 
 _compiled = numba.njit(cache=True, nogil=True)
@@ -323,8 +327,8 @@ def _across(x: np.ndarray, triangles: np.ndarray, points, mw0: float) -> _Across
     if not len(near):  # feature points that frame no tissue (a damaged model): nothing across
         return _Across.none()
     vertex, triangle, weights, least = [], [], [], []
-    for start in range(0, len(region), 256):
-        chunk = region[start : start + 256]
+    for start in range(0, len(region), RAY_CHUNK):
+        chunk = region[start : start + RAY_CHUNK]
         ok, u, v, depth = ray_triangle(
             x[chunk][:, None], -normals[chunk][:, None], a[near], b[near], c[near]
         )
@@ -702,7 +706,7 @@ def _push_out(push, hit, m, k, t, x, y, z, clearance, test_vertices, test_weight
     # bisect the way back to rest for the nearest point that is out
     dx, dy, dz = test_rest[t, 0] - x, test_rest[t, 1] - y, test_rest[t, 2] - z
     inside, outside = 0.0, 1.0
-    for _ in range(12):
+    for _ in range(BISECTIONS):
         middle = 0.5 * (inside + outside)
         if (
             _gap(x + middle * dx, y + middle * dy, z + middle * dz, k, origin, cell, shape,

@@ -30,6 +30,7 @@ from afm.model import AnimatableFaceModel, Part
 from afm.topology import vertex_normals
 from fapstream._atomic import atomic_output
 from fapstream.stream import FapStream
+from fapstream.tables import MAX_EXPRESSION, MAX_VISEME
 from player import kernels
 from player.animator import Animator
 from player.blend import Rig
@@ -88,8 +89,8 @@ def target_names(model: AnimatableFaceModel, rig: Rig, style: str = "mpeg4") -> 
         label = f"fap{number:02d}_{fap}" if style == "mpeg4" else fap
         out.append(_Target(f"{label}@{reference:g}", row, -1, key.displacements))
     row = len(rig.key_names)
-    high = [("viseme", fapstream.VISEMES, model.visemes, 14)]
-    high.append(("expression", fapstream.EXPRESSIONS, model.expressions, 6))
+    high = [("viseme", fapstream.VISEMES, model.visemes, MAX_VISEME)]
+    high.append(("expression", fapstream.EXPRESSIONS, model.expressions, MAX_EXPRESSION))
     for kind, table, targets, top in high:
         for number in range(1, top + 1):
             if number not in targets:

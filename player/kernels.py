@@ -19,7 +19,9 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+import fapstream
 from afm.transforms import axis_rotation, head_rotation_matrix
+from fapstream.tables import MAX_BLEND, MAX_INTENSITY
 from player.contact import correct
 from player.decouple import effective_values
 
@@ -29,6 +31,14 @@ _compiled_loop = numba.njit(cache=True, nogil=True, fastmath={"contract"})
 
 NUM_VISEMES = 14
 NUM_EXPRESSIONS = 6
+# A frame's records: its 68 FAP values (FAP n at n - 1), the viseme's 4 fields and the
+# expression's 6 (`fapstream.VISEME_FIELDS`, `fapstream.EXPRESSION_FIELDS`).
+NUM_FAPS = fapstream.NUM_FAPS
+VISEME_WIDTH = len(fapstream.VISEME_FIELDS)
+EXPRESSION_WIDTH = len(fapstream.EXPRESSION_FIELDS)
+# A viseme's blend and an expression's intensity are out of 63: weight = field / 63.
+_BLEND_TOP = float(MAX_BLEND)
+_INTENSITY_TOP = float(MAX_INTENSITY)
 
 
 @_compiled
@@ -53,27 +63,31 @@ def frame_weights(
     `decouple.Coupling` (the keys' weights come from each frame's effective values).
     """
     n = out.shape[0]
-    if values.size != 68 * n or viseme.size != 4 * n or expression.size != 6 * n:
+    if (
+        values.size != NUM_FAPS * n
+        or viseme.size != VISEME_WIDTH * n
+        or expression.size != EXPRESSION_WIDTH * n
+    ):
         raise ValueError("frames: values, viseme and expression must be (N, 68), (N, 4), (N, 6)")
     if out.shape[1] < max(column.shape[0], high_row.max()) + 1:
         raise ValueError("frame_weights: out has too few columns")
-    values = values.reshape(n, 68)
-    viseme = viseme.reshape(n, 4)
-    expression = expression.reshape(n, 6)
+    values = values.reshape(n, NUM_FAPS)
+    viseme = viseme.reshape(n, VISEME_WIDTH)
+    expression = expression.reshape(n, EXPRESSION_WIDTH)
     n_keys = column.shape[0]
     columns, positive, negative, first_keys, last_keys = coupling
-    effective = np.empty(68)
+    effective = np.empty(NUM_FAPS)
     for f in range(n):
         effective_values(values[f], columns, positive, negative, first_keys, last_keys, effective)
         for k in range(n_keys):
             out[f, 1 + k] = _interpolate(effective[column[k]], xp, fp, first[k], first[k + 1])
         out[f, 0] = 1.0
         out[f, 1 + n_keys :] = 0.0
-        blend = viseme[f, 2] / 63.0
+        blend = viseme[f, 2] / _BLEND_TOP
         _add(out, f, high_row, viseme[f, 0], NUM_VISEMES, 0, blend)
         _add(out, f, high_row, viseme[f, 1], NUM_VISEMES, 0, 1.0 - blend)
         for select in (0, 2):  # the two expressions, each with its intensity after it
-            weight = expression[f, select + 1] / 63.0
+            weight = expression[f, select + 1] / _INTENSITY_TOP
             _add(out, f, high_row, expression[f, select], NUM_EXPRESSIONS, NUM_VISEMES, weight)
 
 
@@ -135,7 +149,7 @@ def pose(
     and the head rotation compose into one affine map, so every vertex is written once.
     """
     out = out.reshape(flat.shape[0], -1, 3)  # one frame may come as (V, 3)
-    values = values.reshape(flat.shape[0], 68)
+    values = values.reshape(flat.shape[0], NUM_FAPS)
     n = out.shape[1]
     n_parts = part_rows.shape[0]
     activity = np.zeros(masks.shape[0])
@@ -196,7 +210,7 @@ def pose(
 def _region_activity(values, fap_region, scale, activity) -> None:
     """Each region's low-level drive: its most driven FAP's value over the first key that way."""
     activity[:] = 0.0
-    for j in range(68):
+    for j in range(NUM_FAPS):
         g = fap_region[j]
         v = values[j]
         if g < 0 or v == 0.0:

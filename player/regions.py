@@ -29,6 +29,7 @@ import numpy as np
 
 import fapstream
 from afm.model import AnimatableFaceModel
+from fapstream.tables import FIRST_LOW_LEVEL_FAP
 
 #: (name, FAP groups, feature-point groups) of each region.
 REGIONS = (
@@ -72,9 +73,9 @@ def region_tables(
     model: AnimatableFaceModel, part_slices: dict[str, slice], n_vertices: int
 ) -> RegionTables:
     """The regions of ``model``'s skin and the scales of its FAPs (see the module docstring)."""
-    fap_region = np.full(68, -1, np.int64)
-    scale = np.zeros((68, 2))
-    for number in range(3, 69):
+    fap_region = np.full(fapstream.NUM_FAPS, -1, np.int64)
+    scale = np.zeros((fapstream.NUM_FAPS, 2))
+    for number in range(FIRST_LOW_LEVEL_FAP, fapstream.NUM_FAPS + 1):
         fap_region[number - 1] = region_of_fap(number)
         keys = model.fap_targets.get(number, [])
         below = [-k.reference for k in keys if k.reference < 0]

@@ -12,6 +12,7 @@ from pathlib import Path
 import click
 
 import fapstream
+from fapstream.tables import MAX_BLEND, MAX_EXPRESSION, MAX_INTENSITY, MAX_VISEME
 from player.cli import (
     CAMERA,
     COLOR,
@@ -21,8 +22,6 @@ from player.cli import (
     writable_folder,
 )
 from player.render import ANTI_ALIASING, VIDEO_BACKGROUND
-
-MAX_INTENSITY = 63
 
 
 def _fap(key: str) -> fapstream.FAP:
@@ -86,7 +85,7 @@ class VisemeType(click.ParamType):
         if isinstance(value, int):
             return value
         try:
-            return _lookup(fapstream.VISEMES, str(value), "viseme", 14)
+            return _lookup(fapstream.VISEMES, str(value), "viseme", MAX_VISEME)
         except ValueError as error:
             self.fail(str(error), param, ctx)
 
@@ -101,7 +100,7 @@ class ExpressionType(click.ParamType):
             return value
         key, equals, amount = str(value).partition("=")
         try:
-            number = _lookup(fapstream.EXPRESSIONS, key, "expression", 6)
+            number = _lookup(fapstream.EXPRESSIONS, key, "expression", MAX_EXPRESSION)
         except ValueError as error:
             self.fail(str(error), param, ctx)
         intensity = MAX_INTENSITY
@@ -196,7 +195,7 @@ def command(
     live = Animator.live(model)
     pose = live.push(
         dict(faps),
-        viseme=None if viseme is None else (viseme, 0, MAX_INTENSITY, 0),
+        viseme=None if viseme is None else (viseme, 0, MAX_BLEND, 0),
         expression=None if expression is None else (expression[0], expression[1], 0, 0, 0, 0),
     )
     try:

@@ -43,6 +43,9 @@ PRESETS = (
     "veryslow",
 )
 DEFAULT_QUALITY = 20  # x264 CRF: 0 lossless .. 51 worst; 18-23 look clean on rendered faces
+WORST_QUALITY = 51  # the top of x264's CRF scale
+# Seconds to let ffmpeg finish writing its error once it stopped reading our frames.
+FAILED_EXIT_WAIT = 10
 DEFAULT_PRESET = "veryfast"
 AUDIO_BITRATE = "128k"
 FRAME_PATTERN = "frame_{:06d}.png"
@@ -172,7 +175,7 @@ class _FfmpegWriter(FrameWriter):
             self._process.stdin.write(frame.data)
         except OSError:  # BrokenPipeError: ffmpeg stopped reading because it failed
             with contextlib.suppress(subprocess.TimeoutExpired):
-                self._process.wait(timeout=10)
+                self._process.wait(timeout=FAILED_EXIT_WAIT)
             message = self._failure()
             self.abort()
             raise VideoError(message) from None
@@ -248,8 +251,8 @@ class Mp4Writer(_FfmpegWriter):
         quality: int = DEFAULT_QUALITY,
         preset: str = DEFAULT_PRESET,
     ) -> None:
-        if not 0 <= int(quality) <= 51:
-            raise ValueError(f"quality (CRF) must be 0..51, got {quality}")
+        if not 0 <= int(quality) <= WORST_QUALITY:
+            raise ValueError(f"quality (CRF) must be 0..{WORST_QUALITY}, got {quality}")
         if preset not in PRESETS:
             raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
         width, height = int(size[0]), int(size[1])
