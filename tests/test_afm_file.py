@@ -231,6 +231,7 @@ def test_truncated_archives_raise_only_afm_format_error(cut):
         load_bytes(BASE[:cut])
 
 
+@pytest.mark.slow
 @given(
     st.sampled_from(
         ["parts", "fap_targets", "visemes", "rigid", "fdps", "fapu", "unsupported", "provenance"]

@@ -186,6 +186,7 @@ def test_a_member_that_fails_its_crc_costs_no_more_than_the_limit():
     assert peak_of_load(patched(data, MEMBER, 14, 16, crc ^ 1)) < LIMIT + 2**20
 
 
+@pytest.mark.slow
 def test_a_member_whose_header_understates_its_size_costs_no_more_than_the_limit():
     # The zip headers claim a member within the limit; it inflates to ten times that.
     count = (LIMIT - 2**17) // 12

@@ -56,6 +56,7 @@ def partials(folder) -> list[str]:
 # -- outputs ------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_mp4_with_audio(files, tmp_path):
     sound = write_wav(tmp_path / "speech.wav", 2.0)  # longer than the stream: cut
     out = tmp_path / "out.mp4"
@@ -67,6 +68,7 @@ def test_mp4_with_audio(files, tmp_path):
     assert "wrote" in result.output and partials(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_short_audio_keeps_the_video_length(files, tmp_path):
     sound = write_wav(tmp_path / "blip.wav", 0.1)
     out = tmp_path / "out.mp4"
@@ -76,6 +78,7 @@ def test_short_audio_keeps_the_video_length(files, tmp_path):
     assert info.audio_time == pytest.approx(0.4, abs=0.05)
 
 
+@pytest.mark.slow
 def test_another_frame_rate_keeps_the_duration(files, tmp_path):
     out = tmp_path / "out.mp4"
     play(files, "-o", out, "--fps", "50", "-q")
@@ -83,6 +86,7 @@ def test_another_frame_rate_keeps_the_duration(files, tmp_path):
     assert info.frames == 20 and info.duration == pytest.approx(0.4, abs=0.02)
 
 
+@pytest.mark.slow
 def test_start_and_end(files, tmp_path):
     out = tmp_path / "out.mp4"
     sound = write_wav(tmp_path / "s.wav", 1.0)
@@ -91,6 +95,7 @@ def test_start_and_end(files, tmp_path):
     assert info.frames == 6 and info.duration == pytest.approx(0.24, abs=0.02)
 
 
+@pytest.mark.slow
 def test_gif_and_frames_dir(files, tmp_path):
     out, folder = tmp_path / "out.gif", tmp_path / "frames"
     play(files, "-o", out, "--frames-dir", folder, "--camera", "three_quarter_left", "-q")
@@ -102,6 +107,7 @@ def test_gif_and_frames_dir(files, tmp_path):
     assert np.abs(first.astype(int) - middle.astype(int)).max() > 30  # the jaw moved
 
 
+@pytest.mark.slow
 def test_frames_dir_alone_with_background_and_camera(files, tmp_path):
     folder = tmp_path / "frames"
     play(
@@ -160,6 +166,7 @@ def test_swapped_arguments_are_recognised(files, tmp_path):
     assert not (tmp_path / "o.mp4").exists()
 
 
+@pytest.mark.slow
 def test_a_note_names_the_faps_the_model_does_not_move(files, tmp_path):
     require_backend()
     face, _ = files
@@ -191,6 +198,7 @@ def test_bad_output_and_options(files, tmp_path):
     one_line_error(run(face, stream, "-o", tmp_path / "o.mp4", "--quality", "99"), "--quality")
 
 
+@pytest.mark.slow
 def test_bad_times(files, tmp_path):
     face, stream = files
     out = tmp_path / "o.mp4"
@@ -198,6 +206,7 @@ def test_bad_times(files, tmp_path):
     one_line_error(run(face, stream, "-o", out, "--start", "5"), "past the stream's end")
 
 
+@pytest.mark.slow
 def test_empty_stream(files, tmp_path):
     face, _ = files
     empty = tmp_path / "empty.fap"
@@ -227,6 +236,7 @@ def test_unwritable_output(files, tmp_path):
     one_line_error(result, "missing does not exist")
 
 
+@pytest.mark.slow
 def test_ctrl_c_leaves_nothing(files, tmp_path, monkeypatch):
     require_backend()
     from player.render import Renderer

@@ -24,6 +24,7 @@ def face(request):
     return FACES[request.param]()
 
 
+@pytest.mark.slow
 def test_lattice_at_rest_is_in_equilibrium(face):
     anatomy, _ = face
     x = anatomy.layers.positions
@@ -38,6 +39,7 @@ def test_lattice_at_rest_is_in_equilibrium(face):
     assert len(anatomy.muscles) == 25
 
 
+@pytest.mark.slow
 def test_zygomaticus_major_pulls_the_left_corner_up_to_the_cheek_bone(face):
     anatomy, vertex_of = face
     mw = anatomy.fapu.MW0
@@ -64,6 +66,7 @@ def test_zygomaticus_major_pulls_the_left_corner_up_to_the_cheek_bone(face):
     assert np.linalg.norm(d[vertex_of["8.4"]]) < 0.25 * np.linalg.norm(corner)
 
 
+@pytest.mark.slow
 def test_opening_the_jaw_moves_the_chin_down_and_not_the_forehead(face):
     anatomy, vertex_of = face
     mw = anatomy.fapu.MW0
@@ -77,6 +80,7 @@ def test_opening_the_jaw_moves_the_chin_down_and_not_the_forehead(face):
     assert d[vertex_of["2.3"], 1] - d[vertex_of["2.2"], 1] < -0.03 * mw
 
 
+@pytest.mark.slow
 def test_no_skin_node_ends_inside_the_skull_or_an_eyeball():
     anatomy, _ = head_anatomy()
     assert anatomy.eyes, "the head has eyeballs"
@@ -91,6 +95,7 @@ def test_no_skin_node_ends_inside_the_skull_or_an_eyeball():
         assert len(anatomy.inside_eyes(x, tolerance)) == 0
 
 
+@pytest.mark.slow
 def test_the_eyelid_closes_over_the_eyeball():
     anatomy, vertex_of = head_anatomy()
     moved = {}
@@ -104,6 +109,7 @@ def test_the_eyelid_closes_over_the_eyeball():
     assert moved[1.0] > moved[0.35] > 0.05 * anatomy.fapu.IRISD0  # more contraction, more closing
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("muscle", ["frontalis_major_l", "orbicularis_oris", "risorius_r"])
 def test_adaptive_solve_matches_the_full_solve(face, muscle):
     anatomy, _ = face
@@ -119,6 +125,7 @@ def test_adaptive_solve_matches_the_full_solve(face, muscle):
     assert np.linalg.norm(adaptive - full, axis=1).max() < 0.04 * largest
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("motion", ["open", "thrust", "shift"])
 def test_adaptive_jaw_solve_matches_the_full_solve(face, motion):
     # the jaw's dynamic set takes in the waves of all three of its motions (with opening's alone,
@@ -209,6 +216,7 @@ def test_closed_lips_of_coincident_vertices_are_not_sewn():
     assert not ((columns == [cu, cl]).all(axis=1) | (columns == [cl, cu]).all(axis=1)).any()
 
 
+@pytest.mark.slow
 def test_texture_seam_duplicates_are_welded_for_the_lattice():
     skin, points, vertex_of = candide_inputs()
     # Split the mesh along a seam: triangles on the face's left get their own copies of the

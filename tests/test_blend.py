@@ -143,6 +143,7 @@ def random_frames(model, rng, n):
     return values, viseme.astype(np.int64), expression.astype(np.int64)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(5))
 def test_blending_matches_the_reference(seed):
     model = random_model(seed)
@@ -159,6 +160,7 @@ def test_blending_matches_the_reference(seed):
             np.testing.assert_allclose(batch[f, rows], single[rows], atol=2e-5 * scale)
 
 
+@pytest.mark.slow
 def test_one_rig_serves_several_threads():
     # Each thread has its own scratch block: frames computed at once come out as one at a time.
     from concurrent.futures import ThreadPoolExecutor

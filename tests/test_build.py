@@ -66,6 +66,7 @@ def build(request):
     return head_build() if request.param == "head" else candide_build()
 
 
+@pytest.mark.slow
 def test_worker_processes_build_the_same_model_as_one_process():
     # Each target starts from the same state of the anatomy, so how many workers built which
     # targets does not show in the result (FAP 19 has two keys, 6 one and a left-out direction).
@@ -111,6 +112,7 @@ def test_a_fit_ends_as_soon_as_its_move_is_close_enough():
         assert synth.anatomy.last_stats.converged
 
 
+@pytest.mark.slow
 def test_supported_keys_move_their_point_as_the_fap_says(build):
     model, report = build
     supported = [k for k in report.keys if k.supported]
@@ -129,6 +131,7 @@ def test_supported_keys_move_their_point_as_the_fap_says(build):
         assert {k.reference for k in keys} == vouched
 
 
+@pytest.mark.slow
 def test_targets_do_not_turn_triangles_or_enter_bone_or_eyes(build):
     _, report = build
     for key in report.keys:
@@ -139,6 +142,7 @@ def test_targets_do_not_turn_triangles_or_enter_bone_or_eyes(build):
         assert target["inverted_triangles"] == 0 and target["inside_skull"] == 0, target
 
 
+@pytest.mark.slow
 def test_a_direction_that_only_guide_forces_move_is_left_out():
     # On our head the orbicularis oris does not pull a lip corner inwards: the fit moves it with
     # the guide forces alone, and that is not the anatomy performing FAP 6 negative.
@@ -149,6 +153,7 @@ def test_a_direction_that_only_guide_forces_move_is_left_out():
     assert model.fap_targets[6] and all(k.reference > 0 for k in model.fap_targets[6])
 
 
+@pytest.mark.slow
 def test_the_report_counts_each_targets_solves_and_steps():
     _, report = head_build()
     for key in report.keys:
@@ -165,6 +170,7 @@ def test_the_report_counts_each_targets_solves_and_steps():
     )
 
 
+@pytest.mark.slow
 def test_played_reference_value_moves_the_point_by_its_reference():
     # without the player's contact pass, which may push a key's lips apart where they meet
     model, report = head_build()
@@ -180,6 +186,7 @@ def test_played_reference_value_moves_the_point_by_its_reference():
         np.testing.assert_allclose(moved, key.achieved, atol=1e-4 * model.fapu.MW0)
 
 
+@pytest.mark.slow
 def test_a_symmetric_head_gives_mirror_image_targets():
     model, _ = head_build()
     skin = model.skin
@@ -198,6 +205,7 @@ def test_a_symmetric_head_gives_mirror_image_targets():
             assert np.abs(flipped - field_r).max() < 0.01 * model.fapu.MW0, (left, right)
 
 
+@pytest.mark.slow
 def test_rigid_parts_and_unsupported_faps_are_recorded():
     model, report = head_build()
     channels = {(c.fap, c.part) for c in model.rigid}
@@ -209,6 +217,7 @@ def test_rigid_parts_and_unsupported_faps_are_recorded():
     assert model.provenance["source_sha256"] == "test"
 
 
+@pytest.mark.slow
 def test_the_model_plays_a_real_stream():
     model, _ = head_build()
     files = corpus_files("fap", "*/*.fap")
@@ -220,6 +229,7 @@ def test_the_model_plays_a_real_stream():
         assert np.isfinite(block).all() and block.shape[1] == model.n_vertices
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("passing", ["a load increment", "none"])
 def test_a_high_level_target_is_the_strongest_equilibrium_that_passes(monkeypatch, passing):
     # A stand-in for the fold and bone checks that passes small moves only: the configuration
@@ -253,6 +263,7 @@ def test_a_high_level_target_is_the_strongest_equilibrium_that_passes(monkeypatc
         assert entry["muscles"] == {m: c * fraction for m, c in smile.muscles.items()}
 
 
+@pytest.mark.slow
 def test_visemes_and_expressions_come_from_the_solver():
     model, report = candide_build()
     assert set(model.visemes) == set(range(1, 15)) and set(model.expressions) == set(range(1, 7))
@@ -275,6 +286,7 @@ def write_head(tmp_path, vertices=600, drop=()):
     return tmp_path / "head.obj", tmp_path / "head.fdp"
 
 
+@pytest.mark.slow
 def test_afm_build_command_writes_model_and_report(tmp_path):
     mesh, fdp = write_head(tmp_path)
     result = CliRunner().invoke(
@@ -303,6 +315,7 @@ def test_afm_build_command_writes_model_and_report(tmp_path):
     assert "reference" in report["keys"][0] and "angle" in report["keys"][0]
 
 
+@pytest.mark.slow
 def test_afm_build_names_missing_points_and_muscles(tmp_path):
     mesh, fdp = write_head(tmp_path, drop=("5.3",))
     result = CliRunner().invoke(main, ["build", str(mesh), str(fdp), "-o", str(tmp_path / "f.afm")])
@@ -382,6 +395,7 @@ def test_afm_build_refuses_a_tangled_skin(tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_the_upper_eyelid_closes_for_a_blink():
     model, report = head_build()
     # the first key up the range is the one at the FAP's reference value

@@ -31,10 +31,12 @@ def vertex(checker: FrameChecker, point: str) -> int:
     return checker.rig.part_slices[part].start + index
 
 
+@pytest.mark.slow
 def test_the_neutral_face_passes_every_check(checker):
     assert not any(failed(checker, checker.rig.neutral.copy()).values())
 
 
+@pytest.mark.slow
 def test_a_vertex_pushed_through_the_face_folds_and_stretches(checker):
     face = checker.rig.neutral.copy()
     tip = vertex(checker, "9.3")  # the nose tip, pushed back through the head
@@ -43,6 +45,7 @@ def test_a_vertex_pushed_through_the_face_folds_and_stretches(checker):
     assert result["fold"] and result["stretch"]
 
 
+@pytest.mark.slow
 def test_an_upper_lip_below_the_lower_one_crosses_the_lips(checker):
     face = checker.rig.neutral.copy()
     upper, lower = vertex(checker, "2.2"), vertex(checker, "2.3")
@@ -50,6 +53,7 @@ def test_an_upper_lip_below_the_lower_one_crosses_the_lips(checker):
     assert failed(checker, face)["lips"]
 
 
+@pytest.mark.slow
 def test_teeth_moved_through_the_lips_are_contact(checker):
     face = checker.rig.neutral.copy()
     teeth = checker.rig.part_slices["teeth_lower"]
@@ -59,6 +63,7 @@ def test_teeth_moved_through_the_lips_are_contact(checker):
     assert figures.mouth_contacts[0] > 0 and "teeth/tongue through skin" in figures.reasons(0)[0]
 
 
+@pytest.mark.slow
 def test_a_rippled_skin_creases(checker):
     face = checker.rig.neutral.copy()
     skin = checker.rig.part_slices[checker.model.skin.name]
@@ -68,6 +73,7 @@ def test_a_rippled_skin_creases(checker):
     assert result["crease"]
 
 
+@pytest.mark.slow
 def test_afm_check_passes_the_sample_and_says_so():
     result = CliRunner().invoke(
         main, ["check", str(MODEL), str(ROOT / "samples" / "demo.fap"), "--quiet"]
@@ -76,6 +82,7 @@ def test_afm_check_passes_the_sample_and_says_so():
     assert "0 fail at their own value" in result.output and "0 fail (0.0%)" in result.output
 
 
+@pytest.mark.slow
 def test_afm_check_fails_a_model_with_a_torn_key_and_names_it(tmp_path):
     model = afm.load(MODEL)
     key = model.fap_targets[3][0]

@@ -15,6 +15,7 @@ import fapstream
 FILES = sorted((ROOT / "samples").glob("*.fap")) + corpus_files("fap", "*/*.fap")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("path", FILES, ids=lambda p: f"{p.parent.name}/{p.name}")
 def test_every_sample_and_corpus_file_decodes_the_same_every_way(path, tmp_path):
     outcome = assert_all_agree(path.read_bytes(), str(tmp_path / path.name))
@@ -159,6 +160,7 @@ def test_values_scaled_by_20_round_half_to_even_as_before():
 BASE = long_text(400)
 
 
+@pytest.mark.slow
 @given(
     st.lists(
         st.tuples(
@@ -176,6 +178,7 @@ def test_mutated_files_decode_the_same_every_way(edits):
     assert_all_agree(text)
 
 
+@pytest.mark.slow
 def test_iter_frames_memory_does_not_grow_with_the_file(tmp_path):
     import tracemalloc
 

@@ -6,6 +6,7 @@ import io
 import warnings
 
 import numpy as np
+import pytest
 from fapfiles import fap_text
 from hypothesis import given
 from hypothesis import strategies as st
@@ -65,6 +66,7 @@ def streams(draw) -> FapStream:
     )
 
 
+@pytest.mark.slow
 @given(streams())
 def test_write_then_read_gives_back_the_stream(stream):
     text = fapstream.format_stream(stream)

@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 
+import pytest
 from conftest import ROOT
 
 BENCH = ROOT / "bench"
@@ -24,6 +25,7 @@ def fuzz(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.slow
 def test_a_short_seeded_fap_run_finds_nothing():
     result = fuzz("--cases", "300", "--seed", "1", "--target", "fap", "--jobs", "2")
     assert result.stdout.splitlines()[-1] == "300 cases, 0 non-conforming", (
@@ -32,6 +34,7 @@ def test_a_short_seeded_fap_run_finds_nothing():
     assert result.returncode == 0
 
 
+@pytest.mark.slow
 def test_the_runner_catches_every_way_a_case_goes_wrong_and_saves_it(tmp_path):
     subjects = ROOT / "tests" / "fuzzsubjects.py"
     names = ["reads", "allowed", "prints", "wrong-error", "hangs", "deaf", "blows-up", "crashes"]
@@ -85,6 +88,7 @@ def test_targets_are_listed():
     assert result.returncode == 0 and {"fap", "afm", "fdp", "mesh"} <= listed
 
 
+@pytest.mark.slow
 def test_workers_die_with_their_parent(tmp_path):
     # A parent killed while its worker hangs in a case leaves no worker behind.
     import signal

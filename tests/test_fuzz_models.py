@@ -17,6 +17,7 @@ from fuzz_models import TARGETS  # noqa: E402
 CASES = {"afm": 60, "fdp": 150, "mesh": 100}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(TARGETS))
 def test_mutated_inputs_raise_only_the_readers_own_errors(name, tmp_path):
     target = TARGETS[name]

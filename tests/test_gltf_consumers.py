@@ -45,6 +45,7 @@ def exported(tmp_path_factory):
     return model, stream, path, summary
 
 
+@pytest.mark.slow
 def test_blender_imports_the_shape_keys_and_the_action(exported):
     blender = shutil.which("blender")
     if blender is None:

@@ -21,7 +21,8 @@ from afm.head import checks as ck
 from afm.head import fdps as fdp_table
 from afm.raycast import ray_triangle
 
-RESOLUTIONS = [500, 2000, 10000]
+# The 10,000-vertex head takes seconds to make: only the full run checks it.
+RESOLUTIONS = [500, 2000, pytest.param(10000, marks=pytest.mark.slow)]
 PARTS = ["skin", "eye_l", "eye_r", "teeth_upper", "teeth_lower", "tongue"]
 FDPS_TSV = SHARED / "mpeg4" / "fdps.tsv"
 
@@ -65,6 +66,7 @@ def test_vertex_count_within_10_percent(head: Head):
     assert abs(n - target) <= 1  # in fact exact up to the mirror's parity
 
 
+@pytest.mark.slow
 def test_deterministic():
     a, b = generate_head(1500), generate_head(1500)
     assert a.fdps == b.fdps
@@ -330,6 +332,7 @@ def test_import_is_light():
     assert out.stdout.strip() == "[]"
 
 
+@pytest.mark.slow
 def test_50k():
     h = generate_head(50000)
     V, F = h.parts["skin"].vertices.astype(float), h.parts["skin"].triangles

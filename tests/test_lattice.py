@@ -37,6 +37,7 @@ def quality(x: np.ndarray, t: np.ndarray) -> np.ndarray:
     return 2 * np.sqrt(3) * area / squares
 
 
+@pytest.mark.slow
 def test_the_lattice_keeps_feature_points_and_stays_a_clean_surface(head, lattice):
     simplified, carrier = lattice
     assert carrier is not None and abs(carrier.size - 900) <= 2
@@ -54,6 +55,7 @@ def test_the_lattice_keeps_feature_points_and_stays_a_clean_surface(head, lattic
     assert (mirror_vertices(small.vertices.astype(float)) >= 0).all()
 
 
+@pytest.mark.slow
 def test_no_triangle_of_the_lattice_faces_the_other_way(head, lattice):
     simplified, carrier = lattice
     small = simplified.skin
@@ -104,6 +106,7 @@ def test_simplify_locks_boundaries_with_twins_and_locked_vertices():
     assert len(kept) <= 160
 
 
+@pytest.mark.slow
 def test_the_embedding_is_exact_at_the_lattice_and_carries_rigid_motion(head, lattice):
     _, carrier = lattice
     full = head.skin.vertices.astype(float)
@@ -124,6 +127,7 @@ def test_the_embedding_is_exact_at_the_lattice_and_carries_rigid_motion(head, la
     assert np.abs(moved - expected).max() < 0.02 * np.abs(expected).max()
 
 
+@pytest.mark.slow
 def test_the_embedding_does_not_jump_across_the_mouth(head, lattice):
     """Each lip's vertices follow their own lip: a field moving only the lower lip's lattice
     vertices leaves the upper lip's skin where it was."""
@@ -145,6 +149,7 @@ def test_the_embedding_does_not_jump_across_the_mouth(head, lattice):
     assert np.abs(carried[upper]).max() < 0.5
 
 
+@pytest.mark.slow
 def test_default_size_follows_the_head_not_its_vertex_count():
     small, big = procedural_inputs(2000), procedural_inputs(8000)
     a = default_size(small.skin, small.fapu.MW0)
@@ -164,6 +169,7 @@ def test_detail_weights_are_highest_at_the_lips(head):
     assert w[lip] > 10 * w[crown]
 
 
+@pytest.mark.slow
 def test_a_build_on_a_lattice_meets_its_feature_points_on_the_full_skin():
     """Keys built on a lattice of 700 and carried to a 2,500-vertex skin: each key moves its
     feature point as the report says, and every target passes the checks on the full skin."""

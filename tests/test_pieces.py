@@ -106,6 +106,7 @@ def test_feature_points_follow_their_vertex_into_the_merged_part(tmp_path):
         np.testing.assert_allclose(inputs.parts[part].vertices[index], expected, err_msg=name)
 
 
+@pytest.mark.slow
 def test_afm_points_draws_every_feature_point(tmp_path):
     from click.testing import CliRunner
     from rendermodels import read_image, require_backend

@@ -133,6 +133,7 @@ def test_hidden_sides(model):
     assert hidden_side(skin.copy(triangles=mixed)) is None  # inconsistent winding
 
 
+@pytest.mark.slow
 def test_an_inside_out_model_looks_the_same(model, renderer):
     require_backend()
     from player.render import Renderer
@@ -222,6 +223,7 @@ def test_neutral_picture_shows_the_face(renderer):
     np.testing.assert_array_equal(renderer.render(), image)  # the same pose, the same picture
 
 
+@pytest.mark.slow
 def test_picture_changes_where_the_target_moves(model, renderer):
     neutral = renderer.render(player.Animator.live(model).push({}))
     opened = renderer.render(player.Animator.live(model).push({"open_jaw": JAW_REFERENCE}))
@@ -305,6 +307,7 @@ def test_texture_from_uvs(model):
     assert blue[-h // 3 :].mean() > 0.1 and red[-h // 3 :].mean() < 0.02
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("smoothing", ["fxaa", "msaa"])
 def test_anti_aliasing_smooths_only_edges(model, renderer, smoothing):
     from player.render import Renderer

@@ -81,6 +81,7 @@ def test_teeth_and_tongue_clear_the_skin_at_rest(head):
         assert side.min() >= 0.45, part.name
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not WHEEL.exists(), reason=f"needs the anny wheel in {WHEEL.parent}")
 def test_make_head_remakes_the_committed_files(tmp_path):
     import make_head
@@ -106,6 +107,7 @@ def test_the_makehuman_model_is_built_from_the_committed_head(head):
     assert len(model.visemes) == 14 and len(model.expressions) == 6
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not WHEEL.exists(), reason=f"needs the anny wheel in {WHEEL.parent}")
 def test_the_fidelity_bench_compares_every_action_with_the_artists_unit(capsys):
     sys.path.insert(0, str(ROOT / "bench"))

@@ -55,6 +55,7 @@ def test_the_sample_blinks_and_turns_its_eyes(sample):
     assert model.jaw is not None and {"teeth_lower", "tongue"} <= set(model.jaw.parts)
 
 
+@pytest.mark.slow
 def test_the_sample_plays_the_sample_speech_and_real_streams(sample):
     model, _ = sample
     streams = [fapstream.read(ROOT / "samples" / "speech.fap")]
@@ -120,6 +121,7 @@ def test_the_keys_of_each_fap_climb_along_its_direction(sample):
             assert along == sorted(along) and all(a > 0 for a in along), (number, sign, along)
 
 
+@pytest.mark.slow
 def test_afm_check_passes_every_sample_and_corpus_stream_on_the_sample(sample):
     from click.testing import CliRunner
 

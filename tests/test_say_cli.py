@@ -71,6 +71,7 @@ def test_say_refuses_bad_input_and_writes_nothing(tmp_path, args, message):
     assert list(tmp_path.rglob("*")) == [p for p in tmp_path.rglob("*") if p.is_dir()]
 
 
+@pytest.mark.slow
 def test_afmplay_says_a_text_into_a_video_with_its_sound(tmp_path):
     require_backend()
     face, _ = write_files(tmp_path)

@@ -99,6 +99,7 @@ def test_rounded_vowels_push_the_lips_out_and_open_vowels_open_the_jaw(face):
     assert {"ou", "aa"} <= seen
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("text", "voice"),
     [(SAMPLE_TEXT, "en-us"), (BILABIALS, "en-us"), ("Guten Morgen, wie geht es Ihnen?", "de")],

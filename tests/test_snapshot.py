@@ -29,6 +29,7 @@ def differs(a, b) -> float:
     return float((np.abs(a - b).max(axis=2) > 12).mean())
 
 
+@pytest.mark.slow
 def test_neutral_and_posed(face, tmp_path):
     neutral = snap(face, tmp_path / "neutral.png")
     assert neutral.shape == (120, 160, 3) and (neutral.max(axis=2) > 60).mean() > 0.2
@@ -38,6 +39,7 @@ def test_neutral_and_posed(face, tmp_path):
     np.testing.assert_array_equal(by_name, by_number)
 
 
+@pytest.mark.slow
 def test_viseme_and_expression(face, tmp_path):
     neutral = snap(face, tmp_path / "neutral.png")
     assert differs(neutral, snap(face, tmp_path / "aa.png", "--viseme", "aa")) > 0.02

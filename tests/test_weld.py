@@ -59,6 +59,7 @@ def test_the_samples_weld_as_before(with_sides):
         assert_same_welds(part.vertices, 300 * default_tolerance(part.vertices), sides)
 
 
+@pytest.mark.slow
 def test_generated_heads_weld_as_before():
     from afm.head import generate_head
 
