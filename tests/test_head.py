@@ -15,12 +15,14 @@ import numpy as np
 import pytest
 from conftest import SHARED
 
-from afm.head import Head, HeadPart, generate_head
+import afm
+from afm.head import Head, generate_head
 from afm.head import checks as ck
 from afm.head import fdps as fdp_table
 from afm.raycast import ray_triangle
 
-RESOLUTIONS = [500, 2000, 10000]
+# The 10,000-vertex head takes seconds to make: only the full run checks it.
+RESOLUTIONS = [500, 2000, pytest.param(10000, marks=pytest.mark.slow)]
 PARTS = ["skin", "eye_l", "eye_r", "teeth_upper", "teeth_lower", "tongue"]
 FDPS_TSV = SHARED / "mpeg4" / "fdps.tsv"
 
@@ -46,8 +48,8 @@ def _skin(head):
 def test_interface(head: Head):
     assert sorted(head.parts) == sorted(PARTS)
     for name, part in head.parts.items():
-        assert isinstance(part, HeadPart)
-        assert part.role == name
+        assert isinstance(part, afm.Part)
+        assert part.name == part.role == name
         assert part.vertices.dtype == np.float32 and part.vertices.shape[1] == 3
         assert part.triangles.dtype == np.int32 and part.triangles.shape[1] == 3
         assert part.colors is not None and part.colors.dtype == np.uint8
@@ -64,6 +66,7 @@ def test_vertex_count_within_10_percent(head: Head):
     assert abs(n - target) <= 1  # in fact exact up to the mirror's parity
 
 
+@pytest.mark.slow
 def test_deterministic():
     a, b = generate_head(1500), generate_head(1500)
     assert a.fdps == b.fdps
@@ -299,7 +302,7 @@ def test_fdp_geometry(head: Head):
 
 
 def test_fapu_human_ranges(head: Head):
-    f = head.fapu0()
+    f = afm.measure_fapu(head.fdp_positions()).as_dict()
     assert 10.0 <= f["IRISD0"] <= 12.0
     assert 58.0 <= f["ES0"] <= 68.0
     assert 30.0 <= f["ENS0"] <= 40.0
@@ -329,6 +332,7 @@ def test_import_is_light():
     assert out.stdout.strip() == "[]"
 
 
+@pytest.mark.slow
 def test_50k():
     h = generate_head(50000)
     V, F = h.parts["skin"].vertices.astype(float), h.parts["skin"].triangles

@@ -2,7 +2,7 @@
 
 Every function takes points ``p`` of shape (n, 3) (float64, millimetres) and returns (n,) values that are
 negative inside. Most are exact distances; the ellipsoid and the bent tube are the usual good approximations,
-which is all the ray casting in :mod:`afm.head.rays` needs (it bisects on the sign).
+which is all the ray casting in :mod:`afm.head.cast` needs (it bisects on the sign).
 """
 
 from __future__ import annotations
@@ -82,12 +82,6 @@ def smax(a: Array, b: Array, k: float) -> Array:
 def smoothstep(e0: float, e1: float, x: Array) -> Array:
     t = np.clip((x - e0) / (e1 - e0), 0.0, 1.0)
     return t * t * (3.0 - 2.0 * t)
-
-
-def rot_x(angle: float) -> Array:
-    """Rotation matrix about +x by ``angle`` radians (used as world -> local with a negated angle)."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def mirror_abs_x(p: Array) -> Array:
