@@ -116,6 +116,7 @@ def test_job_file_errors(tmp_path):
 # -- complete outputs ----------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_complete_outputs_are_told_from_cut_ones(tmp_path):
     require_backend()
     jobs = [
@@ -138,6 +139,7 @@ def test_complete_outputs_are_told_from_cut_ones(tmp_path):
 # -- the runner ----------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_failed_job_and_a_dead_worker_fail_alone(tmp_path):
     jobs = [FileJob(tmp_path / f"{i}.txt", text=str(i), line=i) for i in range(6)]
     jobs[1] = FileJob(tmp_path / "1.txt", action="fail", line=1)
@@ -151,6 +153,7 @@ def test_a_failed_job_and_a_dead_worker_fail_alone(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["0.txt", "2.txt", "4.txt", "5.txt"]
 
 
+@pytest.mark.slow
 def test_a_worker_keeps_to_the_models_it_has(tmp_path):
     jobs = [FileJob(tmp_path / f"{i}.txt", affinity="ab"[i % 2], sleep=0.05) for i in range(8)]
     results = run_jobs(jobs, workers=2)
@@ -160,6 +163,7 @@ def test_a_worker_keeps_to_the_models_it_has(tmp_path):
     assert all(len(p) == 1 for p in pids.values()) and len(set().union(*pids.values())) == 2
 
 
+@pytest.mark.slow
 def test_resume_runs_only_what_is_missing_or_cut(tmp_path):
     jobs = [FileJob(tmp_path / f"{i}.json", text="{}") for i in range(4)]
     assert [r.status for r in run_jobs(jobs, workers=2)] == ["done"] * 4
@@ -225,6 +229,7 @@ def interrupted_batch(tmp_path: Path, count: int, dask: bool) -> tuple[list[str]
     return statuses[0], sorted(p.name for p in out.iterdir())
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_the_workers_and_leaves_no_partial_file(tmp_path):
     statuses, left = interrupted_batch(tmp_path, 5, dask=False)
     assert statuses == ["done", "interrupted", "interrupted", "not_run", "not_run"]
@@ -234,6 +239,7 @@ def test_ctrl_c_stops_the_workers_and_leaves_no_partial_file(tmp_path):
     assert [r.status for r in again] == ["skipped", "done", "done", "done", "done"]
 
 
+@pytest.mark.slow
 def test_ctrl_c_on_the_dask_path_stops_running_jobs_cleanly(tmp_path):
     pytest.importorskip("distributed", reason='the Dask extra: pip install "afmplay[dask]"')
     statuses, left = interrupted_batch(tmp_path, 4, dask=True)
@@ -250,6 +256,7 @@ def frames_of(folder: Path) -> list[bytes]:
     return [p.read_bytes() for p in sorted(folder.glob("frame_*.png"))]
 
 
+@pytest.mark.slow
 def test_a_batch_gives_the_frames_of_separate_afmplay_runs(tmp_path):
     """12 jobs over 2 models and 3 streams, rendered by 2 workers, against 12 afmplay runs."""
     require_backend()
@@ -286,6 +293,7 @@ def test_a_batch_gives_the_frames_of_separate_afmplay_runs(tmp_path):
         assert ours == theirs, name
 
 
+@pytest.mark.slow
 def test_a_bad_job_fails_alone_and_is_reported(tmp_path):
     require_backend()
     garbled = write(tmp_path / "garbled.fap", "2.1 hello 25 10\n")
@@ -312,6 +320,7 @@ def test_a_bad_job_fails_alone_and_is_reported(tmp_path):
     assert quiet.exit_code == 1 and "failed: line 3" in quiet.output and "jobs:" not in quiet.output
 
 
+@pytest.mark.slow
 def test_text_jobs_speak(tmp_path):
     require_backend()
     pytest.importorskip("espeakng_loader")
@@ -346,6 +355,7 @@ def test_scheduler_without_dask_says_what_to_install(tmp_path, monkeypatch):
     assert result.exit_code == 1 and 'pip install "afmplay[dask]"' in result.output
 
 
+@pytest.mark.slow
 def test_the_dask_path_gives_the_same_frames(tmp_path):
     require_backend()
     distributed = pytest.importorskip(
@@ -382,6 +392,7 @@ def test_the_dask_path_gives_the_same_frames(tmp_path):
 # -- afm build-batch -----------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_build_batch_builds_each_head_and_fails_a_bad_one_alone(tmp_path):
     mesh, fdp = write_head(tmp_path, 500)
     write(tmp_path / "few.fdp", "2.1 0\n")
