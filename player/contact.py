@@ -448,6 +448,7 @@ def _proxy(part, x: np.ndarray, samples: _Samples, mw0: float) -> _Proxy:
     where = np.einsum("tk,tkd->td", test_weights, x[test_vertices])
     distance, nearest = tree.query(where, distance_upper_bound=reach)
     near = np.flatnonzero(np.isfinite(distance))
+    near = np.concatenate([near[near < n], _distinct(test_vertices, test_weights, near[near >= n])])
     gap = np.einsum("ij,ij->i", where[near] - points[nearest[near]], normals[nearest[near]])
     outside = gap > 0
     near, gap = near[outside], gap[outside]
@@ -496,6 +497,22 @@ def _proxy(part, x: np.ndarray, samples: _Samples, mw0: float) -> _Proxy:
         coarse_cell=coarse_cell,
         coarse=coarse,
     )
+
+
+def _distinct(vertices: np.ndarray, weights: np.ndarray, chosen: np.ndarray) -> np.ndarray:
+    """``chosen`` (indices of triangle samples) without repeats: a sample on an edge is a sample
+    of both triangles that share the edge, the same point, and is tested once (by the first)."""
+    if len(chosen) == 0:
+        return chosen
+    w = weights[chosen]
+    corner = np.where(w > 0, vertices[chosen], -1)
+    share = np.where(w > 0, np.round(w * 2**20), 0).astype(np.int64)  # weights are i / d, d <= 16
+    order = np.argsort(corner, axis=1, kind="stable")
+    key = np.concatenate(
+        [np.take_along_axis(corner, order, 1), np.take_along_axis(share, order, 1)], axis=1
+    )
+    _, first = np.unique(key, axis=0, return_index=True)
+    return chosen[np.sort(first)]
 
 
 def _coarse_grid(points, triangles, low, high, fine) -> tuple[float, np.ndarray]:
