@@ -24,7 +24,7 @@ import numpy as np
 
 import fapstream
 from afm.errors import FDPError
-from fapstream._atomic import atomic_output
+from fapstream.atomic import atomic_output
 
 _NAME = re.compile(r"\d+\.\d+")
 _INDEX = re.compile(r"[0-9]{1,10}")

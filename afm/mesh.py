@@ -26,7 +26,7 @@ from afm._obj import ObjData, read_obj, write_obj
 from afm.errors import MeshError
 from afm.model import Part
 from afm.topology import components, weld
-from fapstream._atomic import atomic_output
+from fapstream.atomic import atomic_output
 
 
 @dataclass(frozen=True)

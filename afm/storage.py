@@ -12,7 +12,7 @@ from typing import IO
 from afm import _afm_zip
 from afm.errors import AFMFormatError
 from afm.model import AnimatableFaceModel
-from fapstream._atomic import atomic_output
+from fapstream.atomic import atomic_output
 
 #: Largest total size of the arrays that `load` unpacks, unless told otherwise (2 GiB).
 DEFAULT_MAX_BYTES = 2 * 1024**3

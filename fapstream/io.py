@@ -17,10 +17,10 @@ from typing import IO
 
 import numpy as np
 
-from fapstream._atomic import atomic_output
 from fapstream._engine import Block, block_of, decode
 from fapstream._lines import DEFAULT_FPS, Frame, Header, LineDecoder
 from fapstream._source import Source, open_pieces, whole_lines
+from fapstream.atomic import atomic_output
 from fapstream.errors import FapFormatError, FapFormatWarning, Problem
 from fapstream.stream import FapStream, Variant
 from fapstream.tables import FAPS, NUM_FAPS

@@ -28,7 +28,7 @@ import fapstream
 from afm.glb import ARRAY_BUFFER, ELEMENT_ARRAY_BUFFER, Builder, pack
 from afm.model import AnimatableFaceModel, Part
 from afm.topology import vertex_normals
-from fapstream._atomic import atomic_output
+from fapstream.atomic import atomic_output
 from fapstream.stream import FapStream
 from fapstream.tables import MAX_EXPRESSION, MAX_VISEME
 from player import kernels

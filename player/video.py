@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fapstream._atomic import atomic_output, temporary_path
+from fapstream.atomic import atomic_output, temporary_path
 
 #: Output file suffix -> format name.
 FORMATS = {".mp4": "mp4", ".gif": "gif"}

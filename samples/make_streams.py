@@ -20,7 +20,7 @@ import emotions
 import numpy as np
 
 import fapstream
-from fapstream._atomic import atomic_output
+from fapstream.atomic import atomic_output
 from fapstream.speech import liveliness
 from fapstream.speech.phonemes import split_stress, viseme_names
 

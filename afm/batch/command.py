@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 
 from afm.batch.runner import DONE, FAILED, INTERRUPTED, SKIPPED, Interrupted, JobResult
-from fapstream._atomic import atomic_output
+from fapstream.atomic import atomic_output
 
 DASK_HINT = 'pip install "afmplay[dask]"'
 

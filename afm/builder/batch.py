@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from afm.batch import Fields, JobResult, jobs_from_rows, read_rows, run_jobs
-from fapstream._atomic import atomic_output
+from fapstream.atomic import atomic_output
 
 
 @dataclass(frozen=True)

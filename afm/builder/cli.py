@@ -10,7 +10,7 @@ from contextlib import contextmanager
 
 import click
 
-from fapstream._atomic import atomic_output
+from fapstream.atomic import atomic_output
 from fapstream.tables import FIRST_LOW_LEVEL_FAP, MAX_EXPRESSION, MAX_VISEME, NUM_FAPS
 
 # Progress steps of the high-level targets: one a viseme (1..14) and one an expression (1..6);

@@ -17,7 +17,7 @@ import click
 import afm
 from afm.head.generate import MAX_VERTICES, MIN_VERTICES, generate_head
 from afm.head.model import Head
-from fapstream._atomic import temporary_path
+from fapstream.atomic import temporary_path
 
 # The order the parts are written in (the OBJ's ``o`` sections).
 PART_ORDER = ("skin", "eye_l", "eye_r", "teeth_upper", "teeth_lower", "tongue")

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fapstream._atomic import atomic_output
+from fapstream.atomic import atomic_output
 from fapstream.io import write as write_fap
 from fapstream.speech import coarticulation, liveliness
 from fapstream.speech.engine import DEFAULT_RATE, DEFAULT_VOICE, Utterance, synthesize

@@ -1,4 +1,10 @@
-"""Writing files so that they appear only when complete (shared by every writer in the project)."""
+"""Writing files so that they appear only when complete: every writer in the project uses this
+(streams, models, meshes, videos, reports), so that an error or Ctrl-C never leaves a half-written
+file. It lives here, in the lowest package, so that every package can use it.
+
+>>> with atomic_output("out.json") as handle:  # doctest: +SKIP
+...     handle.write(text)  # out.json appears (or is replaced) only when the block succeeds
+"""
 
 from __future__ import annotations
 
