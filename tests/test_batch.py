@@ -153,6 +153,27 @@ def test_a_failed_job_and_a_dead_worker_fail_alone(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["0.txt", "2.txt", "4.txt", "5.txt"]
 
 
+def test_an_output_folder_that_cannot_be_made_fails_its_job_alone(tmp_path):
+    (tmp_path / "file").write_text("not a folder")
+    jobs = [FileJob(tmp_path / "file" / "a.txt"), FileJob(tmp_path / "ok" / "b.txt")]
+    results = run_jobs(jobs, workers=1)
+    assert [r.status for r in results] == ["failed", "done"]
+    assert "file" in results[0].error and (tmp_path / "ok" / "b.txt").exists()
+
+
+def test_an_unwritable_report_is_refused_before_anything_runs(tmp_path):
+    jobs = write(
+        tmp_path / "j.csv", f"face,stream,output\n{SAMPLES}/face.afm,{SAMPLES}/demo.fap,a.gif\n"
+    )
+    report = tmp_path / "no" / "such" / "report.json"
+    result = CliRunner().invoke(
+        afmplay_main,
+        ["batch", str(jobs), "--out-dir", str(tmp_path / "o"), "--report", str(report)],
+    )
+    assert result.exit_code == 1 and "does not exist" in result.output
+    assert not (tmp_path / "o").exists()
+
+
 @pytest.mark.slow
 def test_a_worker_keeps_to_the_models_it_has(tmp_path):
     jobs = [FileJob(tmp_path / f"{i}.txt", affinity="ab"[i % 2], sleep=0.05) for i in range(8)]

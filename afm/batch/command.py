@@ -99,9 +99,12 @@ def run_batch(
     """Run ``jobs`` with ``run`` (`player.batch.render`, `afm.builder.batch.build`) under a
     progress bar, then the summary, the report and the exit status."""
     from afm.batch.runner import default_workers
+    from fapstream.cli import check_writable
 
     if workers is not None and scheduler is not None:
         raise click.UsageError("--workers is for local workers: a Dask cluster has its own")
+    if report is not None:
+        check_writable(report)  # now, not after hours of work
     client = connect(scheduler) if scheduler else None
     where = (
         f"on {scheduler}" if client else f"{min(workers or default_workers(), len(jobs))} workers"

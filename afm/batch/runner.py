@@ -113,10 +113,14 @@ def run_jobs(
     for index, job in enumerate(jobs):
         if resume and job.outputs and all(is_complete(p) for p in job.outputs):
             record(index, JobResult(job, SKIPPED, details={"why": "its outputs are complete"}))
-        else:
+            continue
+        try:
             for output in job.outputs:
                 Path(output).parent.mkdir(parents=True, exist_ok=True)
-            todo.append(index)
+        except OSError as error:  # a folder that cannot be made fails this job, not the batch
+            record(index, JobResult(job, FAILED, error=describe_error(error)))
+            continue
+        todo.append(index)
     try:
         if client is not None:
             _run_on_dask(client, jobs, todo, record)
