@@ -23,7 +23,7 @@ def anatomy_picture(anatomy, path: str | Path, size: tuple[int, int] = (1400, 70
     from player import backend
 
     backend.use_backend()
-    import pyvista as pv
+    from player import _vtk as pv
 
     layers = anatomy.layers
     w = layers.n_columns

@@ -22,10 +22,10 @@ def png_and_size(output: str, size: str) -> tuple[int, int]:
 
 def polydata(vertices: np.ndarray, triangles: np.ndarray):
     """A pyvista mesh of (V, 3) vertices and (T, 3) triangles."""
-    import pyvista
+    from player._vtk import PolyData
 
     faces = np.column_stack([np.full(len(triangles), 3), triangles]).ravel()
-    return pyvista.PolyData(np.asarray(vertices, np.float64), faces)
+    return PolyData(np.asarray(vertices, np.float64), faces)
 
 
 def save(plotter, path: str | Path) -> None:

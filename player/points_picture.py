@@ -34,7 +34,7 @@ def points_picture(inputs, path: str | Path, size: tuple[int, int] = (1600, 900)
     from player import backend
 
     backend.use_backend()
-    import pyvista as pv
+    from player import _vtk as pv
 
     skin = inputs.skin
     surface = polydata(skin.vertices, skin.triangles)
