@@ -302,13 +302,17 @@ def test_a_batch_gives_the_frames_of_separate_afmplay_runs(tmp_path):
     report = json.loads((tmp_path / "report.json").read_text())
     assert report["summary"]["done"] == 12 and len(report["jobs"]) == 12
     (tmp_path / "alone").mkdir()
-    for face, stream, camera, name in runs:
+    for k, (face, stream, camera, name) in enumerate(runs):
         alone = tmp_path / "alone" / name
-        played = CliRunner().invoke(
-            afmplay_main, [str(face), str(stream), "--frames-dir", str(alone), "--size", "64x48",
-                           "--camera", camera, "--end", "0.3", "-q"],
-        )  # fmt: skip
-        assert played.exit_code == 0, played.output
+        args = [str(face), str(stream), "--frames-dir", str(alone), "--size", "64x48",
+                "--camera", camera, "--end", "0.3", "-q"]  # fmt: skip
+        if k == 0:  # one run as its own process, as a user runs it; the others in this one
+            command = [sys.executable, "-c", "from player.cli import main; main()", *args]
+            done = subprocess.run(command, capture_output=True, text=True, timeout=300)
+            assert done.returncode == 0, done.stderr
+        else:
+            played = CliRunner().invoke(afmplay_main, args)
+            assert played.exit_code == 0, played.output
         ours, theirs = frames_of(tmp_path / "batch" / name), frames_of(alone)
         assert len(ours) == len(theirs) == 8
         assert ours == theirs, name
