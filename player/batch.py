@@ -148,8 +148,7 @@ class RenderJob:
 
 #: Columns of a render job file: RenderJob's fields; ``model`` is another name for ``face``.
 COLUMNS = tuple(f.name for f in fields(RenderJob) if f.name != "line")
-_PATHS_IN = ("face", "stream", "audio")
-_PATHS_OUT = ("output", "frames_dir")
+_INPUTS = ("face", "stream", "audio")  # files that must be there before anything runs
 
 
 def read_jobs(
@@ -190,7 +189,7 @@ def read_jobs(
             line=row.line,
         )
         if check_files:
-            for name in _PATHS_IN:
+            for name in _INPUTS:
                 file = getattr(job, name)
                 if file is not None and not file.is_file():
                     raise ValueError(f"{name}: {file}: no such file")
