@@ -162,10 +162,9 @@ _EXPECTED_MODULES = ("afm.", "fapstream.", "player.")
 
 
 def _is_expected(error: BaseException) -> bool:
-    return isinstance(error, OSError) or (
-        isinstance(error, ValueError | RuntimeError)
-        and type(error).__module__.startswith(_EXPECTED_MODULES)
-    )
+    """The project's own error classes (FapFormatError, AFMError, VideoError, SpeechError...)
+    and the system's (a missing file, a full disk); anything else is a bug to report whole."""
+    return isinstance(error, OSError) or type(error).__module__.startswith(_EXPECTED_MODULES)
 
 
 def describe_error(error: BaseException) -> str:
