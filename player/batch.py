@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from afm.batch import Fields, JobResult, jobs_from_rows, read_rows, run_jobs
+from afm.batch.jobfile import require_file
 from player.cameras import Camera, parse_camera
 from player.render import ANTI_ALIASING, VIDEO_BACKGROUND, RenderOptions, parse_color, parse_size
 from player.video import DEFAULT_PRESET, DEFAULT_QUALITY, PRESETS, output_format
@@ -190,9 +191,8 @@ def read_jobs(
         )
         if check_files:
             for name in _INPUTS:
-                file = getattr(job, name)
-                if file is not None and not file.is_file():
-                    raise ValueError(f"{name}: {file}: no such file")
+                if getattr(job, name) is not None:
+                    require_file(name, getattr(job, name))
         return job
 
     return jobs_from_rows(path, read_rows(path), make)
@@ -206,6 +206,8 @@ def _parsed(values: Fields, name: str, parse: Callable, default):
         return parse(value)
     except ValueError as error:
         raise ValueError(f"{name}: {error}") from None
+    except (TypeError, AttributeError):  # JSON's other types: a number, a list, an object
+        raise ValueError(f"{name}: {value!r} is not understood") from None
 
 
 def render(

@@ -19,6 +19,7 @@ from test_build import write_head
 
 import afm
 from afm.batch import JobFileError, is_complete, read_rows, run_jobs
+from afm.builder.batch import read_build_jobs
 from afm.cli import main as afm_main
 from player.batch import RenderJob, read_jobs, render
 from player.cli import main as afmplay_main
@@ -111,6 +112,28 @@ def test_job_file_errors(tmp_path):
     )
     with pytest.raises(JobFileError, match="line 2: unknown column sise"):
         read_jobs(misspelt)
+
+
+def test_values_of_any_json_type_are_bad_rows_not_crashes(tmp_path):
+    face, stream = str(SAMPLES / "face.afm"), str(SAMPLES / "speech.fap")
+    rows = [
+        {"face": face, "stream": stream, "output": "a.mp4", "camera": 5},
+        {"face": face, "stream": stream, "output": "b.mp4", "size": {"w": 3}},
+        {"face": face, "stream": stream, "output": "c.mp4", "background": [1]},
+        {"face": face, "stream": "x" * 5000, "output": "d.mp4"},  # a name too long for the OS
+        {"face": face, "stream": stream, "output": "e.mp4", "text": 5},
+    ]
+    jobs = write(tmp_path / "j.jsonl", "\n".join(json.dumps(r) for r in rows) + "\n")
+    with pytest.raises(JobFileError) as caught:
+        read_jobs(jobs)
+    assert [p.split(":")[0] for p in caught.value.problems] == [f"line {n}" for n in range(1, 6)]
+    builds = write(tmp_path / "b.jsonl", json.dumps(
+        {"mesh": str(SAMPLES / "head.obj"), "fdp": str(SAMPLES / "head.fdp"), "output": "m.afm", "parts": [1, 2]}) + "\n")  # fmt: skip
+    with pytest.raises(JobFileError, match="line 1: parts: 1 is not a file's path"):
+        read_build_jobs(builds)
+    huge = write(tmp_path / "h.csv", "face" + ",x" * 3 + '"' + "0" * 200_000 + "\n")
+    with pytest.raises(JobFileError, match="line 1: the header"):
+        read_rows(huge)
 
 
 # -- complete outputs ----------------------------------------------------------------------------

@@ -100,7 +100,10 @@ def _csv_rows(path: Path, text: str) -> list[Row]:
     if not lines:
         return []
     header_line, header = lines[0]
-    columns = [c.strip() for c in next(csv.reader([header]))]
+    try:
+        columns = [c.strip() for c in next(csv.reader([header]))]
+    except csv.Error as error:
+        raise JobFileError(path, [f"line {header_line}: the header: {error}"]) from None
     problems = []
     if any(not c for c in columns):
         problems.append(f"line {header_line}: the header names an empty column")
@@ -152,6 +155,17 @@ def jobs_from_rows(
     if problems:
         raise JobFileError(path, [text for _, text in sorted(problems, key=lambda p: p[0])])
     return jobs
+
+
+def require_file(name: str, file: Path) -> None:
+    """A `ValueError` naming the column unless ``file`` is a file that is there."""
+    try:
+        there = file.is_file()
+    except (OSError, ValueError) as error:  # a name too long, a NUL byte
+        reason = getattr(error, "strerror", None) or str(error)
+        raise ValueError(f"{name}: {str(file)[:200]}: {reason}") from None
+    if not there:
+        raise ValueError(f"{name}: {str(file)[:200]}: no such file")
 
 
 _TRUE = {"1", "true", "yes", "on", "y"}

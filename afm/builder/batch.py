@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from afm.batch import Fields, JobResult, jobs_from_rows, read_rows, run_jobs
+from afm.batch.jobfile import require_file
 from fapstream.atomic import atomic_output
 
 
@@ -113,7 +114,7 @@ def read_build_jobs(
             mesh=values.path("mesh", inputs),
             fdp=values.path("fdp", inputs),
             output=values.path("output", outputs),
-            parts=tuple(Path(os.path.normpath(inputs / p)) for p in _items(values, "parts")),
+            parts=tuple(Path(os.path.normpath(inputs / p)) for p in _part_paths(values)),
             report=values.path("report", outputs),
             allow_missing=values.flag("allow_missing"),
             faps=tuple(_fap_numbers(values)),
@@ -127,8 +128,7 @@ def read_build_jobs(
                 ("fdp", job.fdp),
                 *(("parts", p) for p in job.parts),
             ):
-                if not file.is_file():
-                    raise ValueError(f"{name}: {file}: no such file")
+                require_file(name, file)
         return job
 
     return jobs_from_rows(path, read_rows(path), make)
@@ -143,6 +143,14 @@ def _items(values: Fields, name: str) -> list[Any]:
     if isinstance(value, str):
         return [v for v in value.replace(";", " ").split() if v]
     return [value]
+
+
+def _part_paths(values: Fields) -> list[str]:
+    paths = _items(values, "parts")
+    for item in paths:
+        if not isinstance(item, str) or not item:
+            raise ValueError(f"parts: {item!r} is not a file's path")
+    return paths
 
 
 def _fap_numbers(values: Fields) -> list[int]:
