@@ -4,7 +4,7 @@
     python bench/fuzz.py --replay DIR/fap-000123.fap
     python bench/fuzz.py --list
 
-Targets come from `fuzz_fap` and, where it is present, `fuzz_models` (each a ``TARGETS`` dict of
+Targets come from `fuzz_fap` and, where present, `fuzz_models` and `fuzz_jobs` (each a ``TARGETS`` dict of
 `fuzz_core.Target`); ``--module FILE`` adds another. Case ``i`` goes to the chosen targets in turn;
 its input is the target's ``mutate`` of one of its seed files, both drawn from a generator seeded
 by (``--seed``, target, ``i``), so a run is repeated exactly by its seed and a case can be made
@@ -56,13 +56,14 @@ def load_targets(modules: list[str]) -> dict[str, Target]:
     import fuzz_fap
 
     targets = dict(fuzz_fap.TARGETS)
-    try:
-        import fuzz_models
-    except ModuleNotFoundError as error:
-        if error.name != "fuzz_models":
-            raise  # it is there, and broken: say so
-    else:
-        targets.update(fuzz_models.TARGETS)
+    for name in ("fuzz_models", "fuzz_jobs"):
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as error:
+            if error.name != name:
+                raise  # it is there, and broken: say so
+        else:
+            targets.update(module.TARGETS)
     for path in modules:
         spec = importlib.util.spec_from_file_location(Path(path).stem, path)
         module = importlib.util.module_from_spec(spec)

@@ -26,8 +26,9 @@ def fuzz(*args: str, timeout: float = 300) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.slow
-def test_a_short_seeded_fap_run_finds_nothing():
-    result = fuzz("--cases", "300", "--seed", "1", "--target", "fap", "--jobs", "2")
+@pytest.mark.parametrize("target", ["fap", "jobs"])
+def test_a_short_seeded_run_finds_nothing(target):
+    result = fuzz("--cases", "300", "--seed", "1", "--target", target, "--jobs", "2")
     assert result.stdout.splitlines()[-1] == "300 cases, 0 non-conforming", (
         result.stdout + result.stderr
     )
@@ -84,8 +85,8 @@ def test_cases_are_made_again_from_their_seed_and_number():
 def test_targets_are_listed():
     result = fuzz("--list")
     listed = {line.split(":")[0] for line in result.stdout.splitlines()}
-    # the fap target, and the models' targets that bench/fuzz_models.py adds
-    assert result.returncode == 0 and {"fap", "afm", "fdp", "mesh"} <= listed
+    # the fap target, the models' targets that bench/fuzz_models.py adds, and the job files'
+    assert result.returncode == 0 and {"fap", "afm", "fdp", "mesh", "jobs"} <= listed
 
 
 @pytest.mark.slow
