@@ -21,7 +21,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from afm.batch import Fields, JobResult, jobs_from_rows, read_rows, run_jobs
+from afm.batch import Control, Fields, JobResult, jobs_from_rows, read_rows, run_jobs
 from afm.batch.jobfile import require_file
 from player.cameras import Camera, parse_camera
 from player.render import ANTI_ALIASING, VIDEO_BACKGROUND, RenderOptions, parse_color, parse_size
@@ -92,7 +92,7 @@ class RenderJob:
     def affinity(self) -> str:
         return os.path.abspath(self.face)
 
-    def run(self, stop: Callable[[], None]) -> dict:
+    def run(self, control: Control) -> dict:
         """Render the clip (in this process); returns its frame count and notes."""
         from player.animator import Animator
         from player.clip import ClipError, frame_range, render_clip
@@ -117,7 +117,7 @@ class RenderJob:
                 frames_dir=self.frames_dir,
                 quality=self.quality,
                 preset=self.preset,
-                on_frame=lambda done: stop(),
+                on_frame=lambda done: _frame_done(control, done, stop_frame - first),
                 on_note=notes.append,
             )
         details: dict[str, Any] = {"frames": frames, "fps": animator.fps}
@@ -143,6 +143,11 @@ class RenderJob:
         audio = scratch / "speech.wav"
         speech.write_wav(audio)
         return speech.stream, audio
+
+
+def _frame_done(control: Control, done: int, total: int) -> None:
+    control()
+    control.tell(f"frame {done}/{total}")
 
 
 # -- a job file --------------------------------------------------------------------------------
@@ -217,11 +222,14 @@ def render(
     client: Any = None,
     resume: bool = False,
     on_result: Callable[[JobResult], None] | None = None,
+    on_progress: Callable[[Any, str], None] | None = None,
 ) -> list[JobResult]:
     """Render ``jobs`` in ``workers`` processes here (default: the CPUs), or on the Dask cluster
     of ``client`` (a `distributed.Client`; the workers must see the same files). Returns one
-    `afm.batch.JobResult` a job, in order; see `afm.batch.run_jobs` for resume and Ctrl-C."""
-    return run_jobs(jobs, workers=workers, client=client, resume=resume, on_result=on_result)
+    `afm.batch.JobResult` a job, in order; see `afm.batch.run_jobs` for resume, Ctrl-C and the
+    callbacks."""
+    return run_jobs(jobs, workers=workers, client=client, resume=resume, on_result=on_result,
+                    on_progress=on_progress)  # fmt: skip
 
 
 # -- what a worker keeps between jobs ----------------------------------------------------------

@@ -13,7 +13,7 @@ from pathlib import Path
 class FileJob:
     """Writes ``text`` to ``output`` (atomically, like the project's writers), after ``sleep``
     seconds; ``action`` "fail" raises, "die" kills its own worker, "hang" sleeps ``sleep``
-    seconds while a partial file is open."""
+    seconds while a partial file is open. Each tells that it started."""
 
     output: Path
     text: str = "done"
@@ -26,8 +26,9 @@ class FileJob:
     def outputs(self) -> tuple[Path, ...]:
         return (self.output,)
 
-    def run(self, stop) -> dict:
+    def run(self, control) -> dict:
         partial = self.output.with_name(f".{self.output.name}.{os.getpid()}.partial")
+        control.tell(f"{self.output.name} started")
         if self.action == "fail":
             raise ValueError(f"{self.output.name}: this job fails")
         if self.action == "die":
@@ -36,7 +37,7 @@ class FileJob:
             partial.write_text("half")
             deadline = time.monotonic() + self.sleep
             while time.monotonic() < deadline:
-                stop()
+                control()
                 time.sleep(0.02)
             partial.write_text(self.text)
             os.replace(partial, self.output)

@@ -176,6 +176,13 @@ def test_a_failed_job_and_a_dead_worker_fail_alone(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["0.txt", "2.txt", "4.txt", "5.txt"]
 
 
+def test_running_jobs_tell_their_progress(tmp_path):
+    told = []
+    jobs = [FileJob(tmp_path / f"{i}.txt") for i in range(3)]
+    run_jobs(jobs, workers=2, on_progress=lambda job, text: told.append((job.output.name, text)))
+    assert sorted(told) == [(f"{i}.txt", f"{i}.txt started") for i in range(3)]
+
+
 def test_an_output_folder_that_cannot_be_made_fails_its_job_alone(tmp_path):
     (tmp_path / "file").write_text("not a folder")
     jobs = [FileJob(tmp_path / "file" / "a.txt"), FileJob(tmp_path / "ok" / "b.txt")]

@@ -14,6 +14,7 @@ from afm.batch.runner import (
     INTERRUPTED,
     NOT_RUN,
     SKIPPED,
+    Control,
     Interrupted,
     JobResult,
     Stopped,
@@ -23,6 +24,7 @@ from afm.batch.runner import (
 
 __all__ = [
     "DONE",
+    "Control",
     "FAILED",
     "INTERRUPTED",
     "NOT_RUN",

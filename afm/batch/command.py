@@ -112,10 +112,13 @@ def run_batch(
     counts = {DONE: 0, SKIPPED: 0, FAILED: 0}
     started = time.perf_counter()
 
-    def show(result: JobResult | None) -> str:
-        if result is None:
+    latest = [""]  # what a running job last said of its progress
+
+    def show(item: JobResult | str | None) -> str:
+        if item is None:
             return ""
-        return ", ".join(f"{n} {s}" for s, n in counts.items() if n)
+        tally = ", ".join(f"{n} {s}" for s, n in counts.items() if n)
+        return " | ".join(t for t in (tally, latest[0]) if t)
 
     interrupted = False
     with click.progressbar(
@@ -132,8 +135,14 @@ def run_batch(
             counts[result.status] = counts.get(result.status, 0) + 1
             bar.update(1, result)
 
+        def told(job, text: str) -> None:
+            latest[0] = f"{Path(job.outputs[0]).name}: {text}" if job.outputs else text
+            bar.current_item = latest[0]  # update(0, ...) would not draw: no step was made
+            bar.render_progress()
+
         try:
-            results = run(jobs, workers=workers, client=client, resume=resume, on_result=step)
+            results = run(jobs, workers=workers, client=client, resume=resume, on_result=step,
+                          on_progress=told)  # fmt: skip
         except Interrupted as stop:
             results, interrupted = stop.results, True
         finally:

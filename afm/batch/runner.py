@@ -6,8 +6,9 @@ A job is any picklable object with
 * ``outputs`` (the files or folders it writes, each published only when complete),
 * ``affinity`` (jobs with the same key reuse what a worker loaded for the first of them, such as
   a compiled rig; None for none), and
-* ``run(stop)`` returning a dict of details, or raising; it calls ``stop()`` now and then
-  (between frames, between targets), which raises `Stopped` when the batch is being stopped.
+* ``run(control)`` returning a dict of details, or raising; it calls ``control()`` now and then
+  (between frames, between targets), which raises `Stopped` when the batch is being stopped,
+  and may say how far it is with ``control.tell(text)`` (see `Control`).
 
 `run_jobs` returns a `JobResult` for every job, in the jobs' order: a failed job is recorded
 with its error and the others go on. With ``resume``, jobs whose outputs are all complete are
@@ -45,6 +46,30 @@ from afm.batch.complete import is_complete
 DONE, SKIPPED, FAILED, INTERRUPTED, NOT_RUN = "done", "skipped", "failed", "interrupted", "not run"
 STOP_GRACE = 15.0  # seconds a stopped worker gets to clean up before it is killed
 STOP_POLL = 0.5  # seconds between a Dask job's looks at the batch's stop flag
+TELL_EVERY = 0.25  # seconds between a job's progress messages at most
+
+
+class Control:
+    """What a running job is handed. Calling it raises `Stopped` if the batch is being stopped
+    (``check``); ``tell(text)`` passes a line on how far the job is to ``tell`` (the progress
+    bar), at most every `TELL_EVERY` seconds."""
+
+    def __init__(
+        self,
+        check: Callable[[], None] | None = None,
+        tell: Callable[[str], None] | None = None,
+    ) -> None:
+        self._check, self._tell, self._told = check, tell, 0.0
+
+    def __call__(self) -> None:
+        if self._check is not None:
+            self._check()
+
+    def tell(self, text: str) -> None:
+        now = time.monotonic()
+        if self._tell is not None and now - self._told >= TELL_EVERY:
+            self._told = now
+            self._tell(text)
 
 
 class Stopped(BaseException):
@@ -96,11 +121,13 @@ def run_jobs(
     client: Any = None,
     resume: bool = False,
     on_result: Callable[[JobResult], None] | None = None,
+    on_progress: Callable[[Any, str], None] | None = None,
 ) -> list[JobResult]:
     """Run ``jobs`` in ``workers`` local processes (default: the CPUs), or on the Dask
     ``client``'s cluster when one is given; returns one `JobResult` a job, in their order.
 
-    ``on_result`` is called as each job ends (or is skipped), in the order they end.
+    ``on_result`` is called as each job ends (or is skipped), in the order they end;
+    ``on_progress(job, text)`` with what a running local job tells of its progress.
     """
     results: list[JobResult | None] = [None] * len(jobs)
 
@@ -127,7 +154,7 @@ def run_jobs(
         elif todo:
             count = max(1, min(workers or default_workers(), len(todo)))
             with _LocalPool(count) as pool:
-                pool.run(jobs, todo, record)
+                pool.run(jobs, todo, record, on_progress or (lambda job, text: None))
     except KeyboardInterrupt:
         raise Interrupted(_filled(jobs, results, NOT_RUN)) from None
     return _filled(jobs, results, NOT_RUN)
@@ -142,11 +169,12 @@ def _filled(jobs, results, status) -> list[JobResult]:
 # -- running one job (in a worker) -----------------------------------------------------------------
 
 
-def attempt(job, stop: Callable[[], None]) -> JobResult:
-    """``job.run(stop)`` as a `JobResult`: its error, if any, is the result, not an exception."""
+def attempt(job, control: Control) -> JobResult:
+    """``job.run(control)`` as a `JobResult`: its error, if any, is the result, not an
+    exception."""
     started = time.perf_counter()
     try:
-        details = job.run(stop) or {}
+        details = job.run(control) or {}
     except Exception as error:
         result = JobResult(job, FAILED, error=describe_error(error))
         if not _is_expected(error):
@@ -177,10 +205,6 @@ def describe_error(error: BaseException) -> str:
     return f"{type(error).__name__}: {error}"
 
 
-def _no_stop() -> None:
-    """Local workers are stopped by a signal (`_worker_main`), so a job need not look."""
-
-
 # -- local workers ---------------------------------------------------------------------------------
 
 
@@ -197,7 +221,13 @@ def _worker_main(connection) -> None:
     with contextlib.suppress(Stopped, EOFError, OSError):
         while (message := connection.recv()) is not None:
             index, job = message
-            connection.send((index, attempt(job, _no_stop)))
+
+            def tell(text: str, index: int = index) -> None:
+                connection.send(("progress", index, text))
+
+            # no check: a local worker is stopped by a signal, so its job need not look
+            result = attempt(job, Control(tell=tell))
+            connection.send(("result", index, result))
 
 
 def _raise_stopped(signum, frame) -> None:
@@ -231,7 +261,8 @@ class _LocalPool:
         theirs.close()
         return _Worker(process, ours)
 
-    def run(self, jobs: Sequence, todo: list[int], record: Callable[[int, JobResult], None]):
+    def run(self, jobs: Sequence, todo: list[int], record: Callable[[int, JobResult], None],
+            progress: Callable[[Any, str], None]) -> None:  # fmt: skip
         queues: OrderedDict[Any, deque[int]] = OrderedDict()
         for index in todo:
             queues.setdefault(jobs[index].affinity, deque()).append(index)
@@ -246,7 +277,7 @@ class _LocalPool:
                 ready = wait([w.connection for w in busy] + [w.process.sentinel for w in busy])
                 for worker in busy:
                     if worker.connection in ready:
-                        self._receive(worker, jobs, record)
+                        self._receive(worker, jobs, record, progress)
                     elif worker.process.sentinel in ready:
                         self._lost(worker, jobs, record)
         except KeyboardInterrupt:
@@ -274,14 +305,17 @@ class _LocalPool:
         worker.seen.add(jobs[index].affinity)
         worker.connection.send((index, jobs[index]))
 
-    def _receive(self, worker: _Worker, jobs, record) -> None:
+    def _receive(self, worker: _Worker, jobs, record, progress) -> None:
         try:
-            index, result = worker.connection.recv()
+            kind, index, what = worker.connection.recv()
         except (EOFError, OSError):
             self._lost(worker, jobs, record)
             return
+        if kind == "progress":
+            progress(jobs[index], what)
+            return
         worker.job = None
-        record(index, result)
+        record(index, what)
 
     def _lost(self, worker: _Worker, jobs, record) -> None:
         """The worker died during its job: that job fails, a fresh worker takes its place."""
@@ -358,7 +392,7 @@ def _dask_attempt(job, stop_name: str) -> JobResult:
     with _DASK_LOCK:
         try:
             stop()
-            return attempt(job, stop)
+            return attempt(job, Control(check=stop))
         except Stopped:
             return JobResult(job, INTERRUPTED, error="the batch was stopped")
 

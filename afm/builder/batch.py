@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from afm.batch import Fields, JobResult, jobs_from_rows, read_rows, run_jobs
+from afm.batch import Control, Fields, JobResult, jobs_from_rows, read_rows, run_jobs
 from afm.batch.jobfile import require_file
 from fapstream.atomic import atomic_output
 
@@ -60,7 +60,7 @@ class BuildJob:
     def affinity(self) -> None:
         return None  # nothing a build leaves behind helps the next
 
-    def run(self, stop: Callable[[], None]) -> dict:
+    def run(self, control: Control) -> dict:
         """Build the model (in this process, one target after another); returns its figures."""
         import afm
         from afm.builder.inputs import load_inputs
@@ -72,11 +72,11 @@ class BuildJob:
             allow_missing=self.allow_missing,
             faps=list(self.faps) or None,
             high_level=not self.low_level_only,
-            progress=lambda label: stop(),
+            progress=lambda label: _target_done(control, label),
             jobs=1,
             lattice=self.lattice,
         )
-        stop()
+        control()
         if self.report is not None:
             with atomic_output(self.report) as handle:
                 json.dump(build.as_dict(), handle, indent=1)
@@ -88,6 +88,11 @@ class BuildJob:
             "tafm_seconds": round(build.tafm, 2),
             "notes": [*inputs.notes, *(n for n in build.notes if n not in inputs.notes)],
         }
+
+
+def _target_done(control: Control, label: str) -> None:
+    control()
+    control.tell(label)
 
 
 #: Columns of a build job file: BuildJob's fields.
@@ -172,7 +177,9 @@ def build(
     client: Any = None,
     resume: bool = False,
     on_result: Callable[[JobResult], None] | None = None,
+    on_progress: Callable[[Any, str], None] | None = None,
 ) -> list[JobResult]:
     """Build ``jobs``, one a worker (default: the CPUs), or on the Dask cluster of ``client``;
     see `afm.batch.run_jobs`."""
-    return run_jobs(jobs, workers=workers, client=client, resume=resume, on_result=on_result)
+    return run_jobs(jobs, workers=workers, client=client, resume=resume, on_result=on_result,
+                    on_progress=on_progress)  # fmt: skip
