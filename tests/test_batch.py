@@ -204,14 +204,24 @@ def test_an_unwritable_report_is_refused_before_anything_runs(tmp_path):
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.slow
-def test_a_worker_keeps_to_the_models_it_has(tmp_path):
-    jobs = [FileJob(tmp_path / f"{i}.txt", affinity="ab"[i % 2], sleep=0.05) for i in range(8)]
-    results = run_jobs(jobs, workers=2)
-    pids = {}
-    for result in results:
-        pids.setdefault(result.details["affinity"], set()).add(result.details["pid"])
-    assert all(len(p) == 1 for p in pids.values()) and len(set().union(*pids.values())) == 2
+def test_an_idle_worker_is_given_a_job_of_a_model_it_has():
+    from collections import OrderedDict, deque
+
+    from afm.batch.runner import _LocalPool, _Worker
+
+    pool = _LocalPool.__new__(_LocalPool)  # the choice alone: no processes
+    first, second = _Worker(None, None, seen={"a"}), _Worker(None, None, seen={"b"})
+    pool._workers = [first, second]
+
+    def queues(**jobs):
+        return OrderedDict((k, deque(v)) for k, v in jobs.items())
+
+    assert pool._choose(first, queues(b=[0, 1], a=[2])) == 2  # its own model first
+    assert pool._choose(first, queues(b=[0], c=[1])) == 1  # else one no other worker has
+    assert pool._choose(first, queues(b=[0, 1])) == 0  # else the next: no worker stands idle
+    left = queues(a=[0])
+    pool._choose(first, left)
+    assert not left  # an emptied model is forgotten
 
 
 @pytest.mark.slow
