@@ -16,12 +16,12 @@ import os
 import tempfile
 import warnings
 from collections import OrderedDict
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from afm.batch import Control, Fields, JobResult, jobs_from_rows, read_rows, run_jobs
+from afm.batch import Control, Fields, jobs_from_rows, read_rows, run_jobs
 from afm.batch.jobfile import require_file
 from player.cameras import Camera, parse_camera
 from player.render import ANTI_ALIASING, VIDEO_BACKGROUND, RenderOptions, parse_color, parse_size
@@ -215,21 +215,10 @@ def _parsed(values: Fields, name: str, parse: Callable, default):
         raise ValueError(f"{name}: {value!r} is not understood") from None
 
 
-def render(
-    jobs: Sequence[RenderJob],
-    *,
-    workers: int | None = None,
-    client: Any = None,
-    resume: bool = False,
-    on_result: Callable[[JobResult], None] | None = None,
-    on_progress: Callable[[Any, str], None] | None = None,
-) -> list[JobResult]:
-    """Render ``jobs`` in ``workers`` processes here (default: the CPUs), or on the Dask cluster
-    of ``client`` (a `distributed.Client`; the workers must see the same files). Returns one
-    `afm.batch.JobResult` a job, in order; see `afm.batch.run_jobs` for resume, Ctrl-C and the
-    callbacks."""
-    return run_jobs(jobs, workers=workers, client=client, resume=resume, on_result=on_result,
-                    on_progress=on_progress)  # fmt: skip
+#: Render jobs here (``workers`` processes, default: the CPUs) or on the Dask cluster of ``client``
+#: (a `distributed.Client`; its workers must see the same files): `afm.batch.run_jobs`, since each
+#: job renders itself. One `afm.batch.JobResult` a job, in order.
+render = run_jobs
 
 
 # -- what a worker keeps between jobs ----------------------------------------------------------

@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import click
-
-from afm.batch.command import EPILOG_RUNNING, batch_options, run_batch
+from afm.batch.command import EPILOG_RUNNING, batch_command
 
 EPILOG = (
     """\b
@@ -31,25 +27,10 @@ Every row is checked first: bad rows are listed by line and nothing runs.
 )
 
 
-@click.command("batch", epilog=EPILOG, context_settings={"help_option_names": ["-h", "--help"]})
-@click.argument("jobs_file", metavar="JOBS", type=click.Path(dir_okay=False, path_type=Path))
-@batch_options
-def command(jobs_file, out_dir, workers, scheduler, resume, report, quiet) -> None:
-    """Render every clip of the job file JOBS (CSV or JSON lines) into --out-dir."""
-    from afm.batch import JobFileError
-    from player.batch import read_jobs, render
-
-    try:
-        jobs = read_jobs(jobs_file, out_dir)
-    except JobFileError as error:
-        raise click.ClickException(str(error)) from None
-    run_batch(
-        jobs,
-        render,
-        what="rendering",
-        workers=workers,
-        scheduler=scheduler,
-        resume=resume,
-        report=report,
-        quiet=quiet,
-    )
+command = batch_command(
+    "batch",
+    "player.batch:read_jobs",
+    what="rendering",
+    help="Render every clip of the job file JOBS (CSV or JSON lines) into --out-dir.",
+    epilog=EPILOG,
+)

@@ -85,9 +85,33 @@ def connect(scheduler: str):
         ) from None
 
 
+def batch_command(name: str, reader: str, what: str, help: str, epilog: str) -> click.Command:
+    """A batch command: read the job file with ``reader`` ("module:function", imported when the
+    command runs, so that ``--help`` answers at once), then `run_batch` with ``what`` as the
+    progress bar's label."""
+
+    @click.command(name, help=help, epilog=epilog,
+                   context_settings={"help_option_names": ["-h", "--help"]})  # fmt: skip
+    @click.argument("jobs_file", metavar="JOBS", type=click.Path(dir_okay=False, path_type=Path))
+    @batch_options
+    def command(jobs_file, out_dir, workers, scheduler, resume, report, quiet) -> None:
+        import importlib
+
+        from afm.batch import JobFileError
+
+        module, function = reader.split(":")
+        try:
+            jobs = getattr(importlib.import_module(module), function)(jobs_file, out_dir)
+        except JobFileError as error:
+            raise click.ClickException(str(error)) from None
+        run_batch(jobs, what=what, workers=workers, scheduler=scheduler, resume=resume,
+                  report=report, quiet=quiet)  # fmt: skip
+
+    return command
+
+
 def run_batch(
     jobs: Sequence,
-    run: Callable[..., list[JobResult]],
     *,
     what: str,
     workers: int | None,
@@ -96,9 +120,9 @@ def run_batch(
     report: Path | None,
     quiet: bool,
 ) -> None:
-    """Run ``jobs`` with ``run`` (`player.batch.render`, `afm.builder.batch.build`) under a
-    progress bar, then the summary, the report and the exit status."""
-    from afm.batch.runner import default_workers
+    """Run ``jobs`` (`afm.batch.run_jobs`) under a progress bar, then the summary, the report
+    and the exit status."""
+    from afm.batch.runner import default_workers, run_jobs
     from fapstream.cli import check_writable
 
     if workers is not None and scheduler is not None:
@@ -141,8 +165,8 @@ def run_batch(
             bar.render_progress()
 
         try:
-            results = run(jobs, workers=workers, client=client, resume=resume, on_result=step,
-                          on_progress=told)  # fmt: skip
+            results = run_jobs(jobs, workers=workers, client=client, resume=resume,
+                               on_result=step, on_progress=told)  # fmt: skip
         except Interrupted as stop:
             results, interrupted = stop.results, True
         finally:

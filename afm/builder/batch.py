@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from afm.batch import Control, Fields, JobResult, jobs_from_rows, read_rows, run_jobs
+from afm.batch import Control, Fields, jobs_from_rows, read_rows, run_jobs
 from afm.batch.jobfile import require_file
 from fapstream.atomic import atomic_output
 
@@ -170,16 +169,6 @@ def _fap_numbers(values: Fields) -> list[int]:
     return numbers
 
 
-def build(
-    jobs: Sequence[BuildJob],
-    *,
-    workers: int | None = None,
-    client: Any = None,
-    resume: bool = False,
-    on_result: Callable[[JobResult], None] | None = None,
-    on_progress: Callable[[Any, str], None] | None = None,
-) -> list[JobResult]:
-    """Build ``jobs``, one a worker (default: the CPUs), or on the Dask cluster of ``client``;
-    see `afm.batch.run_jobs`."""
-    return run_jobs(jobs, workers=workers, client=client, resume=resume, on_result=on_result,
-                    on_progress=on_progress)  # fmt: skip
+#: Build jobs, one a worker (default: the CPUs), or on the Dask cluster of ``client``:
+#: `afm.batch.run_jobs`, since each job builds itself.
+build = run_jobs

@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import click
-
-from afm.batch.command import EPILOG_RUNNING, batch_options, run_batch
+from afm.batch.command import EPILOG_RUNNING, batch_command
 
 EPILOG = (
     """\b
@@ -29,27 +25,10 @@ every row is checked first, and bad rows are listed by line.
 )
 
 
-@click.command(
-    "build-batch", epilog=EPILOG, context_settings={"help_option_names": ["-h", "--help"]}
+command = batch_command(
+    "build-batch",
+    "afm.builder.batch:read_build_jobs",
+    what="building",
+    help="Build every model of the job file JOBS (CSV or JSON lines) into --out-dir.",
+    epilog=EPILOG,
 )
-@click.argument("jobs_file", metavar="JOBS", type=click.Path(dir_okay=False, path_type=Path))
-@batch_options
-def command(jobs_file, out_dir, workers, scheduler, resume, report, quiet) -> None:
-    """Build every model of the job file JOBS (CSV or JSON lines) into --out-dir."""
-    from afm.batch import JobFileError
-    from afm.builder.batch import build, read_build_jobs
-
-    try:
-        jobs = read_build_jobs(jobs_file, out_dir)
-    except JobFileError as error:
-        raise click.ClickException(str(error)) from None
-    run_batch(
-        jobs,
-        build,
-        what="building",
-        workers=workers,
-        scheduler=scheduler,
-        resume=resume,
-        report=report,
-        quiet=quiet,
-    )
