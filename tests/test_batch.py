@@ -388,7 +388,6 @@ def test_a_bad_job_fails_alone_and_is_reported(tmp_path):
 @pytest.mark.slow
 def test_text_jobs_speak(tmp_path):
     require_backend()
-    pytest.importorskip("espeakng_loader")
     jobs = write(tmp_path / "jobs.jsonl", json.dumps(
         {"face": str(SAMPLES / "face.afm"), "text": "Hello.", "output": "hello.mp4", "size": "64x48"}) + "\n")  # fmt: skip
     results = render(read_jobs(jobs, tmp_path), workers=1)
