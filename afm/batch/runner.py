@@ -132,6 +132,8 @@ def run_jobs(
     results: list[JobResult | None] = [None] * len(jobs)
 
     def record(index: int, result: JobResult) -> None:
+        if results[index] is not None:  # a job's first result stands (see `_run_on_dask`)
+            return
         results[index] = result
         if on_result is not None:
             on_result(result)
@@ -439,18 +441,18 @@ def _run_on_dask(client, jobs: Sequence, todo: list[int], record) -> None:
         futures[future] = i
     try:
         for future in as_completed(futures):
-            index = futures.pop(future)
-            record(index, _outcome(future, jobs[index]))
+            record(futures[future], _outcome(future, jobs[futures[future]]))
     except KeyboardInterrupt:
         # The client cannot tell a running job from a queued one: with the flag set, a running
         # job stops at its next look at it and cleans up, a queued one stops as it starts.
-        # Waiting for them all means nothing is half-written when this returns. (``futures``
-        # now holds the jobs not yet recorded, finished or not.)
+        # Waiting for them all means nothing is half-written when this returns. Every job
+        # done is recorded, whether or not the loop above got to it (the interrupt may come
+        # between a result and its recording; `record` keeps a job's first result).
         flag.set()
         from distributed import wait as dask_wait
 
         with contextlib.suppress(Exception):
-            dask_wait(list(futures), timeout=STOP_GRACE + 5)
+            dask_wait([f for f in futures if not f.done()], timeout=STOP_GRACE + 5)
         for future, index in futures.items():
             if future.done():
                 record(index, _outcome(future, jobs[index]))
