@@ -1,6 +1,6 @@
 """The build's speed at any resolution, and what the lattice costs in accuracy.
 
-    python bench/bench_build.py [--only sample|scale|accuracy|paper] [--jobs N] [--lattice N]
+    python bench/bench_build.py [--only sample|scale|accuracy|carry|paper] [--jobs N] [--lattice N]
 
 - sample: `afm build` of samples/head.obj (2,000 skin vertices, keys up each FAP's range) as the
   command runs it, on its lattice; target at most 60 s.
@@ -10,6 +10,10 @@
 - accuracy: the procedural head at 17,000 vertices: a few keys built on the lattice and carried,
   against the same keys simulated on the full skin (`--lattice 0`); target: they differ by at
   most 5% of the key's largest displacement.
+- carry: the carrying alone, on the MakeHuman head (samples/makehuman, 4,326 vertices): keys
+  simulated on the full skin, sampled at the lattice's vertices and carried back, triangle by
+  triangle and evened out (`lattice.Smoothing`): how far each is from the full simulation, the
+  most any triangle turns (cos; the full simulation's beside it), and the time a carry takes.
 - paper: per equilibrium, one solve of a key from rest (the paper's way: the muscles and jaw
   known beforehand, here the sample build's) at 500, 900 and 2,200 lattice vertices, beside the
   paper's Table 4 TAFM divided by its 88 targets (68 FAPs, 14 visemes, 6 expressions; AthlonXP
@@ -43,6 +47,8 @@ PAPER = {  # vertices: (name, paper vertices, TB s, TAFM s)
 }
 PAPER_TARGETS = 88
 ACCURACY_KEYS = (3, 5, 12, 31)  # open_jaw, raise_b_midlip, raise_l_cornerlip, raise_l_i_eyebrow
+# open_jaw, raise_l_cornerlip, close_t_r_eyelid, raise_r_i_eyebrow, stretch_r_cornerlip_o
+CARRY_KEYS = (3, 12, 20, 32, 54)
 
 
 def peak_memory_mb() -> tuple[float, float]:
@@ -132,6 +138,65 @@ def accuracy(jobs: int, lattice: int | None = None) -> None:
     )
 
 
+def carry(jobs: int, lattice: int | None = None) -> None:
+    from dataclasses import replace
+
+    from afm.builder.lattice import simplify_inputs
+
+    head = ROOT / "samples" / "makehuman"
+    inputs = load_inputs(head / "head.obj", head / "head.fdp")
+    _, carrier = simplify_inputs(inputs, lattice)
+    options = {"faps": list(CARRY_KEYS), "high_level": False}
+    model, _, seconds = timed_build(inputs, jobs, lattice=0, **options)
+    skin = inputs.skin
+    rest = skin.vertices.astype(np.float64)
+    plain = replace(carrier.embedding, smoothing=None)
+    rows, times = [], {"plain": 0.0, "even": 0.0}
+    for number in CARRY_KEYS:
+        for key in model.fap_targets.get(number, []):
+            full = key.displacements["skin"].dense(len(rest)).astype(np.float64)
+            largest = np.linalg.norm(full, axis=1).max()
+            row = [
+                number,
+                f"{key.reference:g}",
+                f"{largest:.1f}",
+                f"{_least_cos(rest, full, skin):.2f}",
+            ]
+            for name, embedding in (("plain", plain), ("even", carrier.embedding)):
+                start = time.perf_counter()
+                carried = embedding.carry(carrier.rest, full[carrier.kept])
+                times[name] += time.perf_counter() - start
+                error = np.linalg.norm(carried - full, axis=1)
+                row += [
+                    f"{error.max() / largest:.1%}",
+                    f"{np.percentile(error, 99) / largest:.1%}",
+                    f"{_least_cos(rest, carried, skin):.2f}",
+                ]
+            rows.append(tuple(row))
+    print_table(
+        f"carrying keys simulated on the full skin ({len(rest):,} vertices, {seconds:.0f} s) from "
+        f"the lattice's {carrier.size:,} vertices: triangle by triangle, then evened out; "
+        f"a carry takes {times['even'] / max(times['plain'], 1e-9):.1f}x as long evened out "
+        f"({1e3 * times['even'] / max(len(rows), 1):.1f} ms)",
+        (
+            "FAP", "reference", "largest mm", "full cos",
+            "plain largest", "plain p99", "plain cos", "even largest", "even p99", "even cos",
+        ),
+        rows,
+    )  # fmt: skip
+
+
+def _least_cos(rest: np.ndarray, displacement: np.ndarray, skin) -> float:
+    """The least cosine between a skin triangle's normal at rest and displaced."""
+    t = skin.triangles
+
+    def normals(x):
+        n = np.cross(x[t[:, 1]] - x[t[:, 0]], x[t[:, 2]] - x[t[:, 0]])
+        return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+
+    return float((normals(rest) * normals(rest + displacement)).sum(axis=1).min())
+
+
 def paper(jobs: int, lattice: int | None = None) -> None:
     report = json.loads((ROOT / "docs" / "face-build.json").read_text())
     keys = [k for k in report["keys"] if k["supported"]]
@@ -165,7 +230,13 @@ def paper(jobs: int, lattice: int | None = None) -> None:
     )
 
 
-SECTIONS = {"sample": sample, "scale": scale, "accuracy": accuracy, "paper": paper}
+SECTIONS = {
+    "sample": sample,
+    "scale": scale,
+    "accuracy": accuracy,
+    "carry": carry,
+    "paper": paper,
+}
 
 
 def main() -> None:

@@ -4,6 +4,9 @@ targets that meet their feature points and pass the every-frame checks."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -189,3 +192,59 @@ def test_a_build_on_a_lattice_meets_its_feature_points_on_the_full_skin():
     names, checks = check_targets(model)
     failing = np.flatnonzero(checks.failing())
     assert not len(failing), [(names[i], checks.reasons(i)) for i in failing]
+
+
+@pytest.mark.slow
+def test_a_subset_carries_as_the_whole_skin_does(head, lattice):
+    """The build checks the teeth against the skin near the mouth only: its evening out, done
+    over the subset and a few rings around it, gives what the whole skin's does."""
+    _, carrier = lattice
+    rest = carrier.rest
+    rng = np.random.default_rng(1)
+    field = 0.5 * rng.normal(size=rest.shape) + (rest - rest.mean(axis=0)) @ np.diag([0.05, 0.1, 0])
+    whole = carrier.embedding.carry(rest, field)
+    near = np.flatnonzero(np.abs(head.skin.vertices[:, 1] - head.points["2.3"][1]) < 15)
+    part = carrier.embedding.subset(near).carry(rest, field)
+    unsmoothed = replace(carrier.embedding, smoothing=None).carry(rest, field)
+    correction = np.abs(whole - unsmoothed)[near].max()
+    assert correction > 0.05
+    assert np.abs(part - whole[near]).max() < 0.02 * correction
+
+
+@pytest.mark.slow
+def test_the_evening_out_keeps_small_triangles_from_turning_over(tmp_path):
+    """On the MakeHuman head, the upper lid's key carried triangle by triangle turned a small
+    triangle at the inner corner of the eye by 70 degrees (simulated at full resolution it turns
+    it by 23). The lattice's own values of that key, carried with the evening out, stay within
+    35 degrees everywhere."""
+    import afm
+    from afm.builder.inputs import load_inputs
+
+    root = Path(__file__).parent.parent / "samples" / "makehuman"
+    inputs = load_inputs(root / "head.obj", root / "head.fdp")
+    _, carrier = simplify_inputs(inputs)
+    model = afm.load(root / "face.afm")
+    key = max(model.fap_targets[20], key=lambda k: k.reference)  # the lid closed
+    skin = inputs.skin
+    full = skin.vertices.astype(np.float64)
+    on_lattice = key.displacements["skin"].dense(len(full))[carrier.kept]
+
+    def worst_turn(embedding) -> float:
+        moved = full + embedding.carry(carrier.rest, on_lattice)
+        return float(turns(full, moved, skin.triangles).max())
+
+    assert worst_turn(replace(carrier.embedding, smoothing=None)) > 60
+    assert worst_turn(carrier.embedding) < 35
+
+
+def turns(before: np.ndarray, after: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(T,) degrees each triangle's normal turns."""
+
+    def normals(x):
+        n = np.cross(
+            x[triangles[:, 1]] - x[triangles[:, 0]], x[triangles[:, 2]] - x[triangles[:, 0]]
+        )
+        return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+    cosine = np.clip((normals(before) * normals(after)).sum(axis=1), -1, 1)
+    return np.degrees(np.arccos(cosine))

@@ -48,6 +48,11 @@ BOUNDARY_WEIGHT = 10.0
 LENGTH_WEIGHT = 0.1
 #: Feature-point groups whose neighbourhood keeps detail: inner and outer lips, eyelids.
 DETAILED_GROUPS = (2, 3, 8)
+#: How firmly a carried displacement keeps what its lattice triangle says against the evening
+#: out between the lattice's vertices (`Smoothing`), per unit of the vertex's edge weights.
+SMOOTHING = 0.5
+#: A subset's evening out is done over this many rings of triangles around it.
+SUBSET_RINGS = 6
 
 
 @dataclass(frozen=True)
@@ -432,12 +437,15 @@ def detail_weights(
 @dataclass(frozen=True)
 class Embedding:
     """Full-mesh vertices in the lattice: triangle (V,), barycentric weights (V, 3), and the
-    offset along the lattice's interpolated normal (V,)."""
+    offset along the lattice's interpolated normal (V,); and the `Smoothing` that evens out
+    what the triangles carry (None: carried as they are)."""
 
     triangle: np.ndarray
     weights: np.ndarray
     offset: np.ndarray
     lattice_triangles: np.ndarray
+    smoothing: Smoothing | None = None
+    rows: np.ndarray | None = None  # of a `subset`: which of its vertices it returns
 
     @classmethod
     def build(
@@ -445,6 +453,7 @@ class Embedding:
         points: np.ndarray,
         triangles: np.ndarray,
         simplified: Simplified,
+        smoothing: float = SMOOTHING,
     ) -> Embedding:
         """Embed the full mesh (``points`` (V, 3), ``triangles``) in its `Simplified` lattice.
 
@@ -464,29 +473,174 @@ class Embedding:
         n = np.einsum("vk,vkd->vd", weights, normals[corners])
         n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-30)
         offset = ((points - foot) * n).sum(axis=1)
-        return cls(triangle, weights, offset, lattice_triangles)
+        even = (
+            Smoothing.build(points, triangles, simplified.kept, smoothing)
+            if smoothing > 0
+            else None
+        )
+        return cls(triangle, weights, offset, lattice_triangles, even)
 
     def subset(self, vertices: np.ndarray) -> Embedding:
-        """The embedding of some of the full mesh's ``vertices`` only (carries just those)."""
+        """The embedding of some of the full mesh's ``vertices`` only (carries just those).
+        The evening out is done over them and `SUBSET_RINGS` rings of triangles around them,
+        whose outer edge keeps what its triangles carried (the evening out reaches about two
+        edges: this is the full mesh's answer within a few percent of the correction)."""
+        vertices = np.asarray(vertices, np.int64)
+        if self.smoothing is None:
+            return Embedding(
+                self.triangle[vertices], self.weights[vertices], self.offset[vertices],
+                self.lattice_triangles,
+            )  # fmt: skip
+        grown, smoothing = self.smoothing.around(vertices, SUBSET_RINGS)
+        rows = np.searchsorted(grown, vertices)
         return Embedding(
-            self.triangle[vertices], self.weights[vertices], self.offset[vertices],
-            self.lattice_triangles,
+            self.triangle[grown], self.weights[grown], self.offset[grown],
+            self.lattice_triangles, smoothing, rows,
         )  # fmt: skip
 
     def carry(self, rest: np.ndarray, displacement: np.ndarray) -> np.ndarray:
         """(V, 3) displacements of the full mesh for lattice ``displacement`` (n, 3) from
-        ``rest`` (n, 3): moved with its triangle, its normal offset turned with the normal."""
+        ``rest`` (n, 3): moved with its triangle, its normal offset turned with the normal,
+        then evened out by the `Smoothing`."""
         corners = self.lattice_triangles[self.triangle]
         moved = np.einsum("vk,vkd->vd", self.weights, displacement[corners])
-        if not np.any(self.offset):
+        if np.any(self.offset):
+            before = vertex_normals(rest, self.lattice_triangles)
+            after = vertex_normals(rest + displacement, self.lattice_triangles)
+            n0 = np.einsum("vk,vkd->vd", self.weights, before[corners])
+            n1 = np.einsum("vk,vkd->vd", self.weights, after[corners])
+            n0 /= np.maximum(np.linalg.norm(n0, axis=1, keepdims=True), 1e-30)
+            n1 /= np.maximum(np.linalg.norm(n1, axis=1, keepdims=True), 1e-30)
+            moved += self.offset[:, None] * (n1 - n0)
+        if self.smoothing is None:
             return moved
-        before = vertex_normals(rest, self.lattice_triangles)
-        after = vertex_normals(rest + displacement, self.lattice_triangles)
-        n0 = np.einsum("vk,vkd->vd", self.weights, before[corners])
-        n1 = np.einsum("vk,vkd->vd", self.weights, after[corners])
-        n0 /= np.maximum(np.linalg.norm(n0, axis=1, keepdims=True), 1e-30)
-        n1 /= np.maximum(np.linalg.norm(n1, axis=1, keepdims=True), 1e-30)
-        return moved + self.offset[:, None] * (n1 - n0)
+        turns = triangle_turns(rest, rest + displacement, self.lattice_triangles)
+        even = self.smoothing.apply(moved, turns[self.triangle])
+        return even if self.rows is None else even[self.rows]
+
+
+class Smoothing:
+    """Evens out a carried displacement between the lattice's vertices.
+
+    Carried triangle by triangle, the displacement is only continuous: its gradient jumps at the
+    lattice's edges, and where the lattice's triangles turn (the corners of the eyes and the
+    mouth, where the skin folds into the socket or the mouth) a small full-mesh triangle that
+    straddles two of them can turn over while neither lattice triangle turns 25 degrees (on the
+    MakeHuman head the upper lid's key folded the inner corner of the eye so, and a smile's key
+    squeezed edges at the mouth's corners to a fifth; simulated at full resolution, neither
+    does). So the carried displacement ``b`` becomes the ``d`` that minimises
+
+        sum over edges w_ij |d_i - d_j - (R_ij - I)(x_i - x_j)|^2 + sum over vertices e_i |d_i - b_i|^2
+
+    with d fixed to the simulation at the lattice's vertices, x the rest positions, R_ij the
+    mean of the turns of the lattice triangles that hold i and j (so that a turned piece of skin
+    is not straightened: a rigid motion is kept exactly, as is a constant displacement),
+    w_ij = 1 / length_ij^2 and e_i = `SMOOTHING` x sum_j w_ij, which draws each vertex towards
+    the triangles' own answer and lets it decide alone on pieces with no lattice vertex. One
+    sparse factorisation a lattice (made when first used, not pickled), one solve a target."""
+
+    def __init__(self, points, triangles, kept, strength, pairs, weights, system, coupling, pull):
+        self.points, self.triangles, self.strength = points, triangles, strength
+        is_free = np.ones(len(points), bool)
+        is_free[kept] = False
+        self.free, self.kept = np.flatnonzero(is_free), np.flatnonzero(~is_free)
+        self.pairs, self.weights = pairs, weights
+        self.system, self.coupling, self.pull = system, coupling, pull
+        self._factor = None
+
+    @classmethod
+    def build(
+        cls, points: np.ndarray, triangles: np.ndarray, kept: np.ndarray, strength: float
+    ) -> Smoothing:
+        """``kept``: the vertices held to what they carry (the lattice's own)."""
+        from scipy.sparse import coo_matrix, diags
+
+        points = np.asarray(points, np.float64)
+        triangles = np.asarray(triangles, np.int64)
+        n = len(points)
+        pairs, _ = edges(triangles) if len(triangles) else (np.zeros((0, 2), np.int64), None)
+        length = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
+        pairs, length = pairs[length > 0], length[length > 0]
+        w = 1.0 / length**2
+        adjacency = coo_matrix(
+            (np.r_[w, w], (np.r_[pairs[:, 0], pairs[:, 1]], np.r_[pairs[:, 1], pairs[:, 0]])),
+            shape=(n, n),
+        ).tocsr()
+        degree = np.asarray(adjacency.sum(axis=1)).ravel()
+        # a vertex on no edge keeps what its triangle carried
+        pull = strength * np.where(degree > 0, degree, 1.0)
+        laplacian = (diags(degree + pull) - adjacency).tocsr()
+        is_free = np.ones(n, bool)
+        is_free[kept] = False
+        free, held = np.flatnonzero(is_free), np.flatnonzero(~is_free)
+        system = laplacian[free][:, free].tocsc()
+        coupling = laplacian[free][:, held].tocsr()
+        return cls(points, triangles, held, strength, pairs, w, system, coupling, pull[free])
+
+    def around(self, vertices: np.ndarray, rings: int) -> tuple[np.ndarray, Smoothing]:
+        """(grown, smoothing): ``vertices`` and ``rings`` rings of triangles around them (sorted
+        indices into the full mesh), and the evening out over those alone, their outer edge
+        held as the lattice's vertices are."""
+        inside = np.zeros(len(self.points), bool)
+        inside[vertices] = True
+        for _ in range(rings):
+            inside[self.triangles[inside[self.triangles].any(axis=1)]] = True
+        grown = np.flatnonzero(inside)
+        number = np.full(len(self.points), -1, np.int64)
+        number[grown] = np.arange(len(grown))
+        whole = inside[self.triangles].all(axis=1)
+        # held: the lattice's vertices, and the outer edge (on a triangle that leaves the set)
+        held = np.zeros(len(self.points), bool)
+        held[self.kept] = True
+        held[self.triangles[inside[self.triangles].any(axis=1) & ~whole]] = True
+        held &= inside
+        return grown, Smoothing.build(
+            self.points[grown], number[self.triangles[whole]], np.flatnonzero(held[grown]),
+            self.strength,
+        )  # fmt: skip
+
+    def apply(self, carried: np.ndarray, turns: np.ndarray) -> np.ndarray:
+        """``carried`` (V, 3) evened out (a new array); ``turns`` (V, 3, 3) the turn of each
+        vertex's lattice triangle."""
+        if self._factor is None:
+            from scipy.sparse.linalg import splu
+
+            self._factor = splu(self.system)
+        out = np.array(carried, np.float64)
+        i, j = self.pairs[:, 0], self.pairs[:, 1]
+        rest = self.points[i] - self.points[j]
+        bent = np.einsum("eab,eb->ea", 0.5 * (turns[i] + turns[j]), rest) - rest
+        flow = self.weights[:, None] * bent  # what edge ij asks of d_i - d_j
+        divergence = np.zeros_like(out)
+        np.add.at(divergence, i, flow)
+        np.add.at(divergence, j, -flow)
+        rhs = (
+            self.pull[:, None] * out[self.free]
+            + divergence[self.free]
+            - self.coupling @ out[self.kept]
+        )
+        out[self.free] = self._factor.solve(rhs)
+        return out
+
+    def __getstate__(self) -> dict:
+        return {**self.__dict__, "_factor": None}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+
+
+def triangle_turns(rest: np.ndarray, moved: np.ndarray, triangles: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) the rotation of each triangle from ``rest`` to ``moved``: the one that takes
+    its first edge and its normal at rest to those moved."""
+
+    def frames(x: np.ndarray) -> np.ndarray:
+        a = x[triangles[:, 1]] - x[triangles[:, 0]]
+        n = np.cross(a, x[triangles[:, 2]] - x[triangles[:, 0]])
+        a /= np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-300)
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+        return np.stack([a, np.cross(n, a), n], axis=2)  # columns
+
+    return np.einsum("tij,tkj->tik", frames(moved), frames(rest))
 
 
 def _nearest_along_surface(
