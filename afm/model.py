@@ -27,6 +27,7 @@ from afm.fapu import Fapu
 from afm.topology import Welded, weld
 
 ROLES = ("skin", "eye_l", "eye_r", "teeth_upper", "teeth_lower", "tongue", "other")
+EYE_ROLES = ("eye_l", "eye_r")
 
 # Default look of each role: diffuse colour (RGB 0..1), specular strength and power.
 DEFAULT_MATERIALS = {

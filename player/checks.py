@@ -33,7 +33,7 @@ import numpy as np
 
 import fapstream
 from afm.intersect import crossing_pairs, self_crossings
-from afm.model import AnimatableFaceModel
+from afm.model import EYE_ROLES, AnimatableFaceModel
 from afm.mouth import LOWER, UPPER, lip_sides
 from fapstream.tables import MAX_BLEND, MAX_INTENSITY
 from player.animator import Animator
@@ -43,7 +43,6 @@ from player.kernels import EXPRESSION_WIDTH, NUM_FAPS, VISEME_WIDTH
 #: Upper-lip feature points and the lower ones they may not pass (inner lip, then outer).
 LIP_PAIRS = (("2.2", "2.3"), ("2.6", "2.8"), ("2.7", "2.9"), ("8.1", "8.2"))
 MOUTH_ROLES = ("teeth_upper", "teeth_lower", "tongue")
-EYE_ROLES = ("eye_l", "eye_r")
 HEAD_ROTATION = slice(47, 50)  # FAP columns of head pitch, yaw and roll
 
 

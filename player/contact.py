@@ -36,7 +36,7 @@ from dataclasses import dataclass, fields
 import numba
 import numpy as np
 
-from afm.model import AnimatableFaceModel
+from afm.model import EYE_ROLES, AnimatableFaceModel
 from afm.mouth import LOWER, UPPER, lip_sides
 from afm.topology import vertex_normals, weld
 
@@ -103,6 +103,7 @@ class ContactTables:
     lip_reach: float  # across the mouth's width and depth, lips farther apart do not face
     up: np.ndarray
     proxy_part: np.ndarray  # (K,)
+    proxy_outward: np.ndarray  # (K,) bool: pushes out along the part's normal (an eyeball)
     # Each proxy's test points: its skin vertices (proxy_start[k] to proxy_vertex_stop[k]),
     # then its triangles' inner points, one group a triangle.
     proxy_start: np.ndarray  # (K,) into the test points
@@ -216,6 +217,7 @@ def contact_tables(
         lip_reach=LIP_REACH * mw0,
         up=np.array([0.0, 1.0, 0.0]),
         proxy_part=np.array([part_number[name] for name, _ in rigid], np.int64),
+        proxy_outward=np.array([p.role in EYE_ROLES for _, p in rigid], np.bool_),
         proxy_start=test_start[:-1].astype(np.int64),
         proxy_vertex_stop=np.array(
             [p.group_start[0] + b for p, b in zip(proxies, test_start, strict=False)], np.int64
@@ -568,7 +570,7 @@ def correct(flat, n, maps, t) -> bool:
     `ContactTables` arrays. Returns whether anything moved."""
     (first, member_start, members, spread_start, spread_receiver, spread_weight, lip_upper,
      lip_lower, lip_upper_rest, lip_lower_rest, lip_reach, up,
-     proxy_part, proxy_start, proxy_vertex_stop, proxy_groups, group_start, group_stop,
+     proxy_part, proxy_outward, proxy_start, proxy_vertex_stop, proxy_groups, group_start, group_stop,
      group_corners, group_allowance, region_rest, clearance, allowance, test_vertices,
      test_weights, test_rest, grid_origin, grid_cell, grid_shape, grid_start, grid_nearest,
      coarse_cell, coarse_shape, coarse_start, coarse_safe, proxy_points, proxy_normals,
@@ -592,7 +594,7 @@ def correct(flat, n, maps, t) -> bool:
         push[:] = 0.0
         hit[:] = False
         found = _part_pushes(p, push, hit, dirty, near, corner_moved, maps, proxy_part,
-                             proxy_start, proxy_vertex_stop, proxy_groups, group_start,
+                             proxy_outward, proxy_start, proxy_vertex_stop, proxy_groups, group_start,
                              group_stop, group_corners, group_allowance, region_rest, clearance,
                              allowance, test_vertices, test_weights, test_rest, grid_origin,
                              grid_cell, grid_shape, grid_start, grid_nearest, coarse_cell,
@@ -632,15 +634,24 @@ def _keep_larger(push, hit, i, dx, dy, dz) -> None:
 
 
 @_inlined
-def _gap(x, y, z, k, origin, cell, shape, grid_start, nearest, points, normals) -> float:
-    """How far (x, y, z), in part ``k``'s rest frame, lies outside the part: along the normal of
-    the part's vertex nearest to it (from the grid); a large number off the grid."""
+def _nearest(x, y, z, k, origin, cell, shape, grid_start, nearest) -> int:
+    """The part ``k``'s vertex nearest to (x, y, z), in its rest frame, from the grid; -1 off
+    the grid."""
     a = int(np.floor((x - origin[k, 0]) / cell[k]))
     b = int(np.floor((y - origin[k, 1]) / cell[k]))
     e = int(np.floor((z - origin[k, 2]) / cell[k]))
     if a < 0 or b < 0 or e < 0 or a >= shape[k, 0] or b >= shape[k, 1] or e >= shape[k, 2]:
+        return -1
+    return nearest[grid_start[k] + (a * shape[k, 1] + b) * shape[k, 2] + e]
+
+
+@_inlined
+def _gap(x, y, z, k, origin, cell, shape, grid_start, nearest, points, normals) -> float:
+    """How far (x, y, z), in part ``k``'s rest frame, lies outside the part: along the normal of
+    the part's vertex nearest to it (from the grid); a large number off the grid."""
+    v = _nearest(x, y, z, k, origin, cell, shape, grid_start, nearest)
+    if v < 0:
         return 1e300
-    v = nearest[grid_start[k] + (a * shape[k, 1] + b) * shape[k, 2] + e]
     return (
         (x - points[v, 0]) * normals[v, 0]
         + (y - points[v, 1]) * normals[v, 1]
@@ -649,7 +660,8 @@ def _gap(x, y, z, k, origin, cell, shape, grid_start, nearest, points, normals) 
 
 
 @_compiled
-def _part_pushes(p, push, hit, dirty, near, corner_moved, maps, part, start, vertex_stop, groups,
+def _part_pushes(p, push, hit, dirty, near, corner_moved, maps, part, outward, start,
+                 vertex_stop, groups,
                  group_start, group_stop, group_corners, group_allowance, region_rest,
                  clearance, allowance, test_vertices, test_weights, test_rest, origin, cell,
                  shape, grid_start, nearest, coarse_cell, coarse_shape, coarse_start,
@@ -710,9 +722,9 @@ def _part_pushes(p, push, hit, dirty, near, corner_moved, maps, part, start, ver
                 continue  # off the box: far from the part
             if coarse_safe[base + (a * sy + b) * sz + e] >= clearance[t]:
                 continue
-            found |= _push_out(push, hit, m, k, t, x, y, z, clearance, test_vertices,
-                               test_weights, test_rest, origin, cell, shape, grid_start,
-                               nearest, points, normals)  # fmt: skip
+            found |= _push_out(push, hit, m, k, outward[k], t, x, y, z, clearance,
+                               test_vertices, test_weights, test_rest, origin, cell, shape,
+                               grid_start, nearest, points, normals)  # fmt: skip
     return found
 
 
@@ -728,20 +740,53 @@ def _moved(p, m, i, rest) -> float:
 
 
 @_compiled
-def _push_out(push, hit, m, k, t, x, y, z, clearance, test_vertices, test_weights, test_rest,
-              origin, cell, shape, grid_start, nearest, points, normals) -> bool:  # fmt: skip
+def _push_out(push, hit, m, k, outward, t, x, y, z, clearance, test_vertices, test_weights,
+              test_rest, origin, cell, shape, grid_start, nearest, points, normals) -> bool:  # fmt: skip
     """Test point ``t``, at (x, y, z) in part ``k``'s rest frame: inside (nearer than its
     clearance), it goes back, in the part's frame, along the way it came from its place at rest
     (outside, by construction) until it is out: the direction a nearest-surface normal gives is
     wrong for a lip drawn back over a tooth's edge, which it would push up along the tooth
-    instead of out in front of it. A point inside a triangle shares its push among the corners
-    in proportion to its weights, so that the point itself moves by the push. Returns whether it
-    pushed."""
+    instead of out in front of it. Off an ``outward`` part (an eyeball, round and smooth), it
+    goes out across the surface and back together (the normal plus the unit way back), as far
+    as it takes to clear it and never further than the way back: a lid lifted onto the cornea
+    slides over it, where sent straight back down it bunched up into folds, and a lid pressed
+    down by a frown does not come forward through the brow, as pushed along the normal alone. A point inside a triangle shares its
+    push among the corners in proportion to its weights, so that the point itself moves by the
+    push. Returns whether it pushed."""
     keep = clearance[t]
+    v = _nearest(x, y, z, k, origin, cell, shape, grid_start, nearest)
+    if v < 0:
+        return False
+    gap = (x - points[v, 0]) * normals[v, 0] + (y - points[v, 1]) * normals[v, 1]
+    gap += (z - points[v, 2]) * normals[v, 2]
     # Pushed when within half its clearance, out to all of it: a point that settles at the
     # edge of its clearance is not pushed again in every frame by the grid's rounding.
-    if _gap(x, y, z, k, origin, cell, shape, grid_start, nearest, points, normals) >= 0.5 * keep:
+    if gap >= 0.5 * keep:
         return False
+    if outward:
+        # out across the surface, and along the way back as much as across it (less where the
+        # way back turns into the part, so that the push always rises out of it: by at least
+        # 3/4 of its length along the normal)
+        nx, ny, nz = normals[v, 0], normals[v, 1], normals[v, 2]
+        bx, by, bz = test_rest[t, 0] - x, test_rest[t, 1] - y, test_rest[t, 2] - z
+        back = np.sqrt(bx * bx + by * by + bz * bz)
+        if back <= 0.0:
+            return False
+        bx, by, bz = bx / back, by / back, bz / back
+        along = nx * bx + ny * by + nz * bz
+        share = min(max(1.0 + along, 0.0), 1.0)
+        nx, ny, nz = nx + share * bx, ny + share * by, nz + share * bz
+        rise = 1.0 + share * along
+        out = (keep - gap) / rise
+        # never further than the way back: a point that was inside at rest stays (a mesh may
+        # have its lids touch the eyes)
+        length = out * np.sqrt(nx * nx + ny * ny + nz * nz)
+        if length > back:
+            out *= back / length
+        if out <= 0.0:
+            return False
+        _share_push(push, hit, m, t, out, nx, ny, nz, test_vertices, test_weights)
+        return True
     # bisect the way back to rest for the nearest point that is out
     dx, dy, dz = test_rest[t, 0] - x, test_rest[t, 1] - y, test_rest[t, 2] - z
     inside, outside = 0.0, 1.0
@@ -754,9 +799,17 @@ def _push_out(push, hit, m, k, t, x, y, z, clearance, test_vertices, test_weight
             outside = middle
         else:
             inside = middle
+    _share_push(push, hit, m, t, outside, dx, dy, dz, test_vertices, test_weights)
+    return True
+
+
+@_inlined
+def _share_push(push, hit, m, t, share, dx, dy, dz, test_vertices, test_weights) -> None:
+    """Push test point ``t`` by ``share`` x (dx, dy, dz) (in its part's rest frame), shared
+    among its triangle's corners so that the point itself moves by it."""
     w0, w1, w2 = test_weights[t, 0], test_weights[t, 1], test_weights[t, 2]
     i0, i1, i2 = test_vertices[t, 0], test_vertices[t, 1], test_vertices[t, 2]
-    scale = outside / (w0 * w0 + w1 * w1 + w2 * w2)
+    scale = share / (w0 * w0 + w1 * w1 + w2 * w2)
     ex, ey, ez = scale * dx, scale * dy, scale * dz
     # the push back in the frame of now
     wx = m[0, 0] * ex + m[0, 1] * ey + m[0, 2] * ez
@@ -768,7 +821,6 @@ def _push_out(push, hit, m, k, t, x, y, z, clearance, test_vertices, test_weight
         _keep_larger(push, hit, i1, w1 * wx, w1 * wy, w1 * wz)
     if w2 > 0.0:
         _keep_larger(push, hit, i2, w2 * wx, w2 * wy, w2 * wz)
-    return True
 
 
 @_compiled

@@ -77,3 +77,17 @@ def test_lip_points_that_frame_no_tissue_give_no_contact_across_the_lips():
     }
     across = _across(x, triangles, {n: np.array(p) for n, p in lips.items()}, 50.0)
     assert len(across.vertex) == 0
+
+
+def test_lids_lifted_onto_the_eyeballs_slide_over_them_without_folding():
+    """On the MakeHuman head the brows raised past their keys (VREng's fear and surprise) lift
+    both lids onto the cornea; sent straight back down the way they came, the lids bunched into
+    folds. Pushed out across the eyeball and back together, they clear it and stay smooth."""
+    model = afm.load(MODEL.parent / "makehuman" / "face.afm")
+    on, off = Rig(model), Rig(model, contact=False)
+    checker = FrameChecker(on)
+    values = frame(fap33=300, fap34=300, fap35=300, fap36=300)
+    blended = checker.check(off.positions(values, NO_VISEME, NO_EXPRESSION))
+    corrected = checker.check(on.positions(values, NO_VISEME, NO_EXPRESSION))
+    assert blended.eye_contacts[0] > 100  # the eyeballs come through the blended lids
+    assert corrected.eye_contacts[0] == 0 and not corrected.failing()[0]
