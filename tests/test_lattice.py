@@ -248,3 +248,21 @@ def turns(before: np.ndarray, after: np.ndarray, triangles: np.ndarray) -> np.nd
 
     cosine = np.clip((normals(before) * normals(after)).sum(axis=1), -1, 1)
     return np.degrees(np.arccos(cosine))
+
+
+def test_the_evening_out_keeps_held_vertices_and_pieces_without_any():
+    from afm.builder.lattice import Smoothing
+
+    points = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0], [5, 5, 0], [6, 5, 0], [5, 6, 0]])
+    triangles = np.array([[0, 1, 2], [1, 3, 2], [4, 5, 6]])
+    still = np.tile(np.eye(3), (7, 1, 1))
+    carried = np.zeros((7, 3))
+    carried[4:] = 2.0  # a loose piece (an eyelash, a tooth left in the skin) with no lattice vertex
+    carried[3] = 1.0
+    every = Smoothing.build(points, triangles, np.arange(7), 0.5)
+    assert np.array_equal(every.apply(carried, still), carried)
+    first = Smoothing.build(points, triangles, np.array([0, 1, 2]), 0.5)
+    even = first.apply(carried, still)
+    assert np.allclose(even[4:], 2.0)  # nothing pulls it elsewhere
+    assert np.array_equal(even[:3], carried[:3])  # the lattice's own stay exact
+    assert 0.0 < even[3, 0] < 1.0  # drawn towards its held neighbours

@@ -602,6 +602,8 @@ class Smoothing:
     def apply(self, carried: np.ndarray, turns: np.ndarray) -> np.ndarray:
         """``carried`` (V, 3) evened out (a new array); ``turns`` (V, 3, 3) the turn of each
         vertex's lattice triangle."""
+        if not len(self.free):  # every vertex held: nothing to even out
+            return np.array(carried, np.float64)
         if self._factor is None:
             from scipy.sparse.linalg import splu
 
