@@ -1,6 +1,7 @@
 """The build's speed at any resolution, and what the lattice costs in accuracy.
 
-    python bench/bench_build.py [--only sample|scale|accuracy|carry|paper] [--jobs N] [--lattice N]
+    python bench/bench_build.py [--only sample|scale|accuracy|carry|paper] [--jobs N]
+                                [--lattice N]
 
 - sample: `afm build` of samples/head.obj (2,000 skin vertices, keys up each FAP's range) as the
   command runs it, on its lattice; target at most 60 s.

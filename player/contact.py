@@ -16,9 +16,10 @@ geometric and local, done every frame inside the compiled posing kernel:
    teeth with the jaw, the eyes with their turn); each vertex of the mouth's tissue against the
    triangle behind it (the lips may thin to a quarter of their rest thickness, not through).
 2. **Pushes**: a crossing lip pair moves half-way each, along the face's vertical, to meet; a
-   point in a tooth, the tongue or an eye goes back, in the part's frame, along the way it came
-   from its place at rest, until it is out by a small margin; tissue thinner than its least
-   moves apart along the triangle's normal, half the shortfall each side.
+   point in a tooth or the tongue goes back, in the part's frame, along the way it came from its
+   place at rest, until it is out by a small margin; one in an eyeball goes out across the
+   eyeball and back together (a lid slides over the eye); tissue thinner than its least moves
+   apart along the triangle's normal, half the shortfall each side.
 3. **Spreading**: each push spreads over the surface around its vertex (a Gaussian of the
    distance along the skin, about two edges wide, never across the mouth slit), so that the
    correction bends the lips rather than kinking one vertex; where pushes overlap they average.
@@ -103,7 +104,7 @@ class ContactTables:
     lip_reach: float  # across the mouth's width and depth, lips farther apart do not face
     up: np.ndarray
     proxy_part: np.ndarray  # (K,)
-    proxy_outward: np.ndarray  # (K,) bool: pushes out along the part's normal (an eyeball)
+    proxy_outward: np.ndarray  # (K,) bool: pushes out across the part, not back (an eyeball)
     # Each proxy's test points: its skin vertices (proxy_start[k] to proxy_vertex_stop[k]),
     # then its triangles' inner points, one group a triangle.
     proxy_start: np.ndarray  # (K,) into the test points
@@ -570,8 +571,8 @@ def correct(flat, n, maps, t) -> bool:
     `ContactTables` arrays. Returns whether anything moved."""
     (first, member_start, members, spread_start, spread_receiver, spread_weight, lip_upper,
      lip_lower, lip_upper_rest, lip_lower_rest, lip_reach, up,
-     proxy_part, proxy_outward, proxy_start, proxy_vertex_stop, proxy_groups, group_start, group_stop,
-     group_corners, group_allowance, region_rest, clearance, allowance, test_vertices,
+     proxy_part, proxy_outward, proxy_start, proxy_vertex_stop, proxy_groups, group_start,
+     group_stop, group_corners, group_allowance, region_rest, clearance, allowance, test_vertices,
      test_weights, test_rest, grid_origin, grid_cell, grid_shape, grid_start, grid_nearest,
      coarse_cell, coarse_shape, coarse_start, coarse_safe, proxy_points, proxy_normals,
      across_vertex, across_triangle, across_weights, across_least,
@@ -594,12 +595,13 @@ def correct(flat, n, maps, t) -> bool:
         push[:] = 0.0
         hit[:] = False
         found = _part_pushes(p, push, hit, dirty, near, corner_moved, maps, proxy_part,
-                             proxy_outward, proxy_start, proxy_vertex_stop, proxy_groups, group_start,
-                             group_stop, group_corners, group_allowance, region_rest, clearance,
-                             allowance, test_vertices, test_weights, test_rest, grid_origin,
-                             grid_cell, grid_shape, grid_start, grid_nearest, coarse_cell,
-                             coarse_shape, coarse_start, coarse_safe, proxy_points,
-                             proxy_normals, corner_start, corner_vertex, group_local)  # fmt: skip
+                             proxy_outward, proxy_start, proxy_vertex_stop, proxy_groups,
+                             group_start, group_stop, group_corners, group_allowance,
+                             region_rest, clearance, allowance, test_vertices, test_weights,
+                             test_rest, grid_origin, grid_cell, grid_shape, grid_start,
+                             grid_nearest, coarse_cell, coarse_shape, coarse_start, coarse_safe,
+                             proxy_points, proxy_normals, corner_start, corner_vertex,
+                             group_local)  # fmt: skip
         found |= _lip_pushes(p, push, hit, lip_upper, lip_lower, lip_upper_rest,
                              lip_lower_rest, lip_reach, up)  # fmt: skip
         found |= _across_pushes(p, push, hit, across_vertex, across_triangle, across_weights,
@@ -650,8 +652,12 @@ def _gap(x, y, z, k, origin, cell, shape, grid_start, nearest, points, normals) 
     """How far (x, y, z), in part ``k``'s rest frame, lies outside the part: along the normal of
     the part's vertex nearest to it (from the grid); a large number off the grid."""
     v = _nearest(x, y, z, k, origin, cell, shape, grid_start, nearest)
-    if v < 0:
-        return 1e300
+    return 1e300 if v < 0 else _above(x, y, z, v, points, normals)
+
+
+@_inlined
+def _above(x, y, z, v, points, normals) -> float:
+    """How far (x, y, z) lies above the tangent plane of the part's vertex ``v``."""
     return (
         (x - points[v, 0]) * normals[v, 0]
         + (y - points[v, 1]) * normals[v, 1]
@@ -741,7 +747,8 @@ def _moved(p, m, i, rest) -> float:
 
 @_compiled
 def _push_out(push, hit, m, k, outward, t, x, y, z, clearance, test_vertices, test_weights,
-              test_rest, origin, cell, shape, grid_start, nearest, points, normals) -> bool:  # fmt: skip
+              test_rest, origin, cell, shape, grid_start, nearest, points,
+              normals) -> bool:  # fmt: skip
     """Test point ``t``, at (x, y, z) in part ``k``'s rest frame: inside (nearer than its
     clearance), it goes back, in the part's frame, along the way it came from its place at rest
     (outside, by construction) until it is out: the direction a nearest-surface normal gives is
@@ -750,15 +757,14 @@ def _push_out(push, hit, m, k, outward, t, x, y, z, clearance, test_vertices, te
     goes out across the surface and back together (the normal plus the unit way back), as far
     as it takes to clear it and never further than the way back: a lid lifted onto the cornea
     slides over it, where sent straight back down it bunched up into folds, and a lid pressed
-    down by a frown does not come forward through the brow, as pushed along the normal alone. A point inside a triangle shares its
-    push among the corners in proportion to its weights, so that the point itself moves by the
-    push. Returns whether it pushed."""
+    down by a frown does not come forward through the brow, as pushed along the normal alone.
+    A point inside a triangle shares its push among the corners in proportion to its weights,
+    so that the point itself moves by the push. Returns whether it pushed."""
     keep = clearance[t]
     v = _nearest(x, y, z, k, origin, cell, shape, grid_start, nearest)
     if v < 0:
         return False
-    gap = (x - points[v, 0]) * normals[v, 0] + (y - points[v, 1]) * normals[v, 1]
-    gap += (z - points[v, 2]) * normals[v, 2]
+    gap = _above(x, y, z, v, points, normals)
     # Pushed when within half its clearance, out to all of it: a point that settles at the
     # edge of its clearance is not pushed again in every frame by the grid's rounding.
     if gap >= 0.5 * keep:
@@ -774,9 +780,9 @@ def _push_out(push, hit, m, k, outward, t, x, y, z, clearance, test_vertices, te
             return False
         bx, by, bz = bx / back, by / back, bz / back
         along = nx * bx + ny * by + nz * bz
-        share = min(max(1.0 + along, 0.0), 1.0)
-        nx, ny, nz = nx + share * bx, ny + share * by, nz + share * bz
-        rise = 1.0 + share * along
+        of_back = min(max(1.0 + along, 0.0), 1.0)
+        nx, ny, nz = nx + of_back * bx, ny + of_back * by, nz + of_back * bz
+        rise = 1.0 + of_back * along
         out = (keep - gap) / rise
         # never further than the way back: a point that was inside at rest stays (a mesh may
         # have its lids touch the eyes)

@@ -21,7 +21,7 @@ import numpy as np
 
 import fapstream
 from afm.transforms import axis_rotation, head_rotation_matrix
-from fapstream.tables import MAX_BLEND, MAX_INTENSITY
+from fapstream.tables import MAX_BLEND, MAX_EXPRESSION, MAX_INTENSITY, MAX_VISEME
 from player.contact import correct
 from player.decouple import effective_values
 
@@ -29,8 +29,8 @@ _compiled = numba.njit(cache=True, nogil=True)
 # The two loops over every vertex may fuse a multiply and an add (one rounding instead of two).
 _compiled_loop = numba.njit(cache=True, nogil=True, fastmath={"contract"})
 
-NUM_VISEMES = 14
-NUM_EXPRESSIONS = 6
+NUM_VISEMES = MAX_VISEME  # visemes 1..14 and expressions 1..6 (0: none)
+NUM_EXPRESSIONS = MAX_EXPRESSION
 # A frame's records: its 68 FAP values (FAP n at n - 1), the viseme's 4 fields and the
 # expression's 6 (`fapstream.VISEME_FIELDS`, `fapstream.EXPRESSION_FIELDS`).
 NUM_FAPS = fapstream.NUM_FAPS

@@ -212,11 +212,11 @@ def test_a_subset_carries_as_the_whole_skin_does(head, lattice):
 
 
 @pytest.mark.slow
-def test_the_evening_out_keeps_small_triangles_from_turning_over(tmp_path):
-    """On the MakeHuman head, the upper lid's key carried triangle by triangle turned a small
-    triangle at the inner corner of the eye by 70 degrees (simulated at full resolution it turns
-    it by 23). The lattice's own values of that key, carried with the evening out, stay within
-    35 degrees everywhere."""
+def test_the_evening_out_keeps_small_triangles_from_turning_over():
+    """On the MakeHuman head, the upper lid's key carried triangle by triangle turns a small
+    triangle at the inner corner of the eye by over 60 degrees (simulated at full resolution,
+    23: `bench/bench_build.py --only carry`). The lattice's own values of that key, carried with
+    the evening out, stay within 35 degrees everywhere."""
     import afm
     from afm.builder.inputs import load_inputs
 

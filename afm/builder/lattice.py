@@ -459,7 +459,8 @@ class Embedding:
 
         Each vertex goes into the nearest of the lattice triangles around the lattice vertex
         nearest to it *along the surface*: across the mouth slit or between the palate and the
-        floor of the mouth the nearest triangle in space can be the other side's.
+        floor of the mouth the nearest triangle in space can be the other side's. ``smoothing``
+        is the `Smoothing`'s pull towards the triangles' own answer (0: carried as they are).
         """
         points = np.asarray(points, np.float64)
         lattice = points[simplified.kept]
@@ -530,7 +531,7 @@ class Smoothing:
     squeezed edges at the mouth's corners to a fifth; simulated at full resolution, neither
     does). So the carried displacement ``b`` becomes the ``d`` that minimises
 
-        sum over edges w_ij |d_i - d_j - (R_ij - I)(x_i - x_j)|^2 + sum over vertices e_i |d_i - b_i|^2
+        sum_edges w_ij |d_i - d_j - (R_ij - I)(x_i - x_j)|^2 + sum_i e_i |d_i - b_i|^2
 
     with d fixed to the simulation at the lattice's vertices, x the rest positions, R_ij the
     mean of the turns of the lattice triangles that hold i and j (so that a turned piece of skin
@@ -539,11 +540,10 @@ class Smoothing:
     the triangles' own answer and lets it decide alone on pieces with no lattice vertex. One
     sparse factorisation a lattice (made when first used, not pickled), one solve a target."""
 
-    def __init__(self, points, triangles, kept, strength, pairs, weights, system, coupling, pull):
+    def __init__(self, points, triangles, strength, free, kept, pairs, weights, system, coupling,
+                 pull) -> None:  # fmt: skip
         self.points, self.triangles, self.strength = points, triangles, strength
-        is_free = np.ones(len(points), bool)
-        is_free[kept] = False
-        self.free, self.kept = np.flatnonzero(is_free), np.flatnonzero(~is_free)
+        self.free, self.kept = free, kept  # the vertices solved for, and those held
         self.pairs, self.weights = pairs, weights
         self.system, self.coupling, self.pull = system, coupling, pull
         self._factor = None
@@ -575,7 +575,7 @@ class Smoothing:
         free, held = np.flatnonzero(is_free), np.flatnonzero(~is_free)
         system = laplacian[free][:, free].tocsc()
         coupling = laplacian[free][:, held].tocsr()
-        return cls(points, triangles, held, strength, pairs, w, system, coupling, pull[free])
+        return cls(points, triangles, strength, free, held, pairs, w, system, coupling, pull[free])
 
     def around(self, vertices: np.ndarray, rings: int) -> tuple[np.ndarray, Smoothing]:
         """(grown, smoothing): ``vertices`` and ``rings`` rings of triangles around them (sorted
@@ -625,10 +625,7 @@ class Smoothing:
         return out
 
     def __getstate__(self) -> dict:
-        return {**self.__dict__, "_factor": None}
-
-    def __setstate__(self, state: dict) -> None:
-        self.__dict__.update(state)
+        return {**self.__dict__, "_factor": None}  # a SuperLU object does not pickle
 
 
 def triangle_turns(rest: np.ndarray, moved: np.ndarray, triangles: np.ndarray) -> np.ndarray:
